@@ -1,0 +1,1 @@
+"""ACT-LoRA LeRobot policy plugin."""

@@ -1,0 +1,1 @@
+"""LeRobot env plugin for the colada kitchen."""
