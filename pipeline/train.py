@@ -1,0 +1,379 @@
+"""Train stage: pretrain the shared ACT-LoRA base on several skills, then learn new skills one adapter each.
+
+- `pretrain`: one shared base + one adapter per pretraining skill, trained together; each batch is drawn
+  from one skill's dataset and goes through that skill's adapter. Writes the base and the adapters into
+  the skill library.
+- `finetune`: a new skill from its dataset. The base and every other adapter stay frozen; only the new
+  adapter trains. With the backbone frozen and no image augmentation, the ResNet features of each
+  frame are computed once and reused every step, so a step runs only the transformer.
+- `policy_type="act"` is the baseline: stock LeRobot ACT, pretrained on the same data and then fully
+  fine-tuned on the new skill (no library, it overwrites what it knew).
+
+Datasets are LeRobot datasets at `datasets/<skill>/` (one task string = the skill's description each).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from lerobot.configs.types import FeatureType
+from lerobot.datasets.compute_stats import aggregate_stats
+from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+from lerobot.policies.act.configuration_act import ACTConfig
+from lerobot.policies.act.modeling_act import ACTPolicy
+from lerobot.policies.factory import make_pre_post_processors
+from lerobot.utils.feature_utils import dataset_to_policy_features
+from tqdm.auto import tqdm
+
+from lerobot_policy_act_lora import ActLoraConfig, ActLoraPolicy, validate_skill_name
+from pipeline.skill_library import SkillLibrary, SkillLibraryError
+
+POLICY_TYPES = ("act_lora", "act")
+
+
+class DatasetError(ValueError):
+    """A skill dataset is missing, empty or does not fit the base; the message says which and why."""
+
+
+# ----- datasets ------------------------------------------------------------------------------------
+def _available(datasets_dir: Path) -> list[str]:
+    if not datasets_dir.is_dir():
+        return []
+    return sorted(p.name for p in datasets_dir.iterdir() if (p / "meta" / "info.json").is_file())
+
+
+def open_skill_dataset(root: Path, chunk_size: int | None = None) -> LeRobotDataset:
+    """Open datasets/<skill>/ as a LeRobot dataset (actions as chunks when `chunk_size` is given).
+
+    Raises DatasetError (listing the datasets next to it) when there is no dataset at `root`, and when it
+    has no frames or more than one task.
+    """
+    root = Path(root)
+    if not (root / "meta" / "info.json").is_file():
+        raise DatasetError(
+            f"No LeRobot dataset at {root}; datasets in {root.parent}: {_available(root.parent) or 'none'}."
+        )
+    meta = LeRobotDatasetMetadata(f"local/{root.name}", root=root)
+    if meta.total_episodes == 0 or meta.total_frames == 0:
+        raise DatasetError(f"Dataset {root} is empty (0 episodes): record demonstrations first.")
+    if len(meta.tasks) != 1:
+        raise DatasetError(f"Dataset {root} has {len(meta.tasks)} tasks; a skill dataset has exactly one.")
+    delta = None
+    if chunk_size:
+        delta = {"action": [i / meta.fps for i in range(chunk_size)]}
+    return LeRobotDataset(f"local/{root.name}", root=root, delta_timestamps=delta)
+
+
+def dataset_task(ds: LeRobotDataset) -> str:
+    return str(ds.meta.tasks.index[0])
+
+
+def split_features(meta: LeRobotDatasetMetadata) -> tuple[dict, dict]:
+    """(input_features, output_features) of a dataset, as LeRobot policies take them."""
+    feats = dataset_to_policy_features(meta.features)
+    out = {k: f for k, f in feats.items() if f.type is FeatureType.ACTION}
+    return {k: f for k, f in feats.items() if k not in out}, out
+
+
+def check_features(meta: LeRobotDatasetMetadata, config: ACTConfig, root: Path) -> None:
+    """Refuse a dataset whose features differ from what the base policy was built for."""
+    inputs, outputs = split_features(meta)
+    want = {**config.input_features, **config.output_features}
+    got = {**inputs, **outputs}
+    problems = [f"{k}: missing" for k in want if k not in got]
+    problems += [f"{k}: shape {tuple(got[k].shape)} != base {tuple(want[k].shape)}"
+                 for k in want if k in got and tuple(got[k].shape) != tuple(want[k].shape)]
+    problems += [f"{k}: not in the base" for k in got if k not in want]
+    if problems:
+        raise DatasetError(f"Dataset {root} does not match the base's features: {'; '.join(problems)}.")
+
+
+def _loader(ds, batch_size: int, num_workers: int, seed: int) -> Iterator[dict]:
+    """Endless shuffled batches of one dataset."""
+    gen = torch.Generator().manual_seed(seed)
+    while True:
+        yield from torch.utils.data.DataLoader(
+            ds, batch_size=batch_size, shuffle=True, num_workers=num_workers, generator=gen, drop_last=False
+        )
+
+
+# ----- training loop ------------------------------------------------------------------------------
+@dataclass
+class TrainResult:
+    """What a training run did (also written into the skill's metadata)."""
+
+    steps: int
+    seconds: float
+    step_seconds: float
+    first_loss: float
+    final_loss: float
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _train_loop(policy, next_batch: Callable[[int], dict], steps: int, optimizer, desc: str,
+                grad_clip: float = 10.0) -> TrainResult:
+    """Plain supervised loop with a tqdm bar showing the loss (first step excluded from step timing)."""
+    policy.train()
+    params = [p for g in optimizer.param_groups for p in g["params"]]
+    losses: list[float] = []
+    start = time.perf_counter()
+    t1 = start
+    bar = tqdm(range(steps), desc=desc, unit="step", dynamic_ncols=True)
+    for step in bar:
+        loss, _ = policy.forward(next_batch(step))
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(params, grad_clip)
+        optimizer.step()
+        losses.append(loss.item())
+        if step == 0:
+            t1 = time.perf_counter()
+        if step % 10 == 0 or step == steps - 1:
+            bar.set_postfix(loss=f"{np.mean(losses[-10:]):.4f}")
+    end = time.perf_counter()
+    timed = max(steps - 1, 1)
+    return TrainResult(
+        steps=steps, seconds=end - start, step_seconds=(end - t1) / timed if steps > 1 else end - start,
+        first_loss=losses[0], final_loss=float(np.mean(losses[-10:])),
+    )
+
+
+def _optimizer(policy) -> torch.optim.Optimizer:
+    cfg = policy.config
+    return torch.optim.AdamW(policy.get_optim_params(), lr=cfg.optimizer_lr, weight_decay=cfg.optimizer_weight_decay)
+
+
+# ----- pretraining --------------------------------------------------------------------------------
+@dataclass
+class PretrainConfig:
+    """Pretraining of the shared base.
+
+    Args:
+        dataset_roots: One LeRobot dataset per pretraining skill (datasets/<skill>/; folder name = skill).
+        library: Skill library to write the base and the adapters into (act_lora).
+        policy_type: "act_lora" (ours) or "act" (stock ACT baseline, saved to `output_dir`).
+        output_dir: Where the "act" baseline checkpoint goes.
+        policy: Overrides of the policy config (ActLoraConfig / ACTConfig fields), e.g. {"dim_model": 256}.
+        steps: Optimiser steps (each on one skill's batch, skills drawn in proportion to their frames).
+        batch_size: Samples per step (16-32 on the CPU box).
+        num_workers: DataLoader worker processes per skill (0 = decode in the main process).
+        seed: Seed for init and sampling.
+        device: "cpu" or "cuda".
+    """
+
+    dataset_roots: list[Path]
+    library: Path = Path("skills")
+    policy_type: str = "act_lora"
+    output_dir: Path | None = None
+    policy: dict[str, Any] = field(default_factory=dict)
+    steps: int = 5000
+    batch_size: int = 16
+    num_workers: int = 0
+    seed: int = 0
+    device: str = "cpu"
+
+
+def make_policy_config(meta: LeRobotDatasetMetadata, policy_type: str, overrides: dict, device: str) -> ACTConfig:
+    if policy_type not in POLICY_TYPES:
+        raise ValueError(f"policy_type must be one of {POLICY_TYPES}, got {policy_type!r}.")
+    inputs, outputs = split_features(meta)
+    cls = ActLoraConfig if policy_type == "act_lora" else ACTConfig
+    kwargs = {"pretrained_backbone_weights": None, **overrides} if cls is ACTConfig else dict(overrides)
+    return cls(input_features=inputs, output_features=outputs, device=device, **kwargs)
+
+
+def pretrain(cfg: PretrainConfig) -> TrainResult:
+    """Train the shared base and one adapter per skill together; register them in the library."""
+    if not cfg.dataset_roots:
+        raise DatasetError("pretrain needs at least one skill dataset.")
+    torch.manual_seed(cfg.seed)
+    roots = [Path(r) for r in cfg.dataset_roots]
+    skills = [validate_skill_name(r.name) for r in roots]
+    probe = open_skill_dataset(roots[0])
+    config = make_policy_config(probe.meta, cfg.policy_type, cfg.policy, cfg.device)
+    datasets = [open_skill_dataset(r, config.chunk_size) for r in roots]
+    for ds, root in zip(datasets, roots):
+        check_features(ds.meta, config, root)
+    stats = aggregate_stats([ds.meta.stats for ds in datasets])
+    if isinstance(config, ActLoraConfig):
+        config.skills = {s: dataset_task(ds) for s, ds in zip(skills, datasets)}
+        policy = ActLoraPolicy(config)
+    else:
+        policy = ACTPolicy(config)
+    policy.to(cfg.device)
+    pre, post = make_pre_post_processors(config, dataset_stats=stats)
+    loaders = [_loader(ds, cfg.batch_size, cfg.num_workers, cfg.seed + i) for i, ds in enumerate(datasets)]
+    weights = np.array([len(ds) for ds in datasets], dtype=float)
+    rng = np.random.default_rng(cfg.seed)
+
+    def next_batch(_step: int) -> dict:
+        return pre(next(loaders[rng.choice(len(loaders), p=weights / weights.sum())]))
+
+    result = _train_loop(policy, next_batch, cfg.steps, _optimizer(policy), f"pretrain {cfg.policy_type}")
+    info = {"skills": skills, "datasets": [str(r) for r in roots], "steps": cfg.steps,
+            "batch_size": cfg.batch_size, "seconds": round(result.seconds, 1), "final_loss": result.final_loss}
+    if isinstance(policy, ActLoraPolicy):
+        lib = SkillLibrary(cfg.library)
+        base_hash = lib.save_base(policy, pre, post, info={"pretraining": info})
+        for skill, ds, root in zip(skills, datasets, roots):
+            lib.register_skill(policy, skill, dataset=_dataset_info(ds, root),
+                               training={"phase": "pretrain", **info})
+        where = f"base {base_hash[:12]} + {len(skills)} adapters in {lib.root}"
+    else:
+        out = Path(cfg.output_dir or "outputs/act_baseline")
+        policy.save_pretrained(out)
+        pre.save_pretrained(out)
+        post.save_pretrained(out)
+        where = str(out)
+    result.extra = {"where": where}
+    print(f"pretrain {cfg.policy_type}: {len(skills)} skills, {cfg.steps} steps in {result.seconds:.1f} s "
+          f"({1000 * result.step_seconds:.0f} ms/step), loss {result.first_loss:.3f} -> {result.final_loss:.3f}; "
+          f"saved {where}")
+    return result
+
+
+def _dataset_info(ds: LeRobotDataset, root: Path) -> dict[str, Any]:
+    return {"path": str(root), "episodes": ds.meta.total_episodes, "frames": ds.meta.total_frames,
+            "fps": ds.meta.fps, "task": dataset_task(ds)}
+
+
+# ----- learning a new skill -----------------------------------------------------------------------
+@dataclass
+class FinetuneConfig:
+    """Learning one new skill.
+
+    Args:
+        skill: Skill name (folder name in datasets/ and in the library).
+        dataset_root: Its dataset (default: `datasets_dir/<skill>`).
+        datasets_dir: Folder of all skill datasets (used for the default and in error messages).
+        library: Skill library holding the base (act_lora).
+        policy_type: "act_lora", or "act" for the full fine-tuning baseline (`base_dir` -> `output_dir`).
+        base_dir / output_dir: Baseline checkpoint in and out ("act" only).
+        steps: Optimiser steps.
+        batch_size: Samples per step.
+        lr: Learning rate of the new adapter (LoRA trains well at ~10x the base's rate).
+        cache_features: Compute the frozen ResNet's features once per frame (no image augmentation).
+        seed: Seed for the adapter init and sampling.
+        device: "cpu" or "cuda".
+    """
+
+    skill: str
+    dataset_root: Path | None = None
+    datasets_dir: Path = Path("datasets")
+    library: Path = Path("skills")
+    policy_type: str = "act_lora"
+    base_dir: Path | None = None
+    output_dir: Path | None = None
+    steps: int = 1000
+    batch_size: int = 16
+    lr: float = 1e-3
+    cache_features: bool = True
+    seed: int = 0
+    device: str = "cpu"
+
+
+@torch.no_grad()
+def build_feature_cache(policy: ActLoraPolicy, pre, ds: LeRobotDataset, batch_size: int = 32) -> dict[str, torch.Tensor]:
+    """Every frame of `ds`, normalised, with each camera replaced by its backbone feature map."""
+    policy.eval()
+    parts: dict[str, list[torch.Tensor]] = {}
+    for batch in torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False):
+        batch = pre(batch)
+        feats = policy.backbone_features(batch)
+        keep = ("observation.state", "observation.environment_state", "action", "action_is_pad")
+        for k, v in {**{k: batch[k] for k in keep if k in batch}, **feats}.items():
+            parts.setdefault(k, []).append(v.cpu())
+    return {k: torch.cat(v) for k, v in parts.items()}
+
+
+def finetune(cfg: FinetuneConfig) -> TrainResult:
+    """Learn `cfg.skill`: a new adapter on the frozen base, registered in the library when done."""
+    validate_skill_name(cfg.skill)
+    root = Path(cfg.dataset_root) if cfg.dataset_root else Path(cfg.datasets_dir) / cfg.skill
+    if cfg.policy_type == "act":
+        return _finetune_act_baseline(cfg, root)
+    if cfg.policy_type != "act_lora":
+        raise ValueError(f"policy_type must be one of {POLICY_TYPES}, got {cfg.policy_type!r}.")
+    ready = time.perf_counter()
+    lib = SkillLibrary(cfg.library)
+    ds = open_skill_dataset(root)  # checks before the (slower) base load
+    policy, pre, _post = lib.load_base(cfg.device)
+    check_features(ds.meta, policy.config, root)
+    ds = open_skill_dataset(root, policy.config.chunk_size)
+    task = dataset_task(ds)
+    torch.manual_seed(cfg.seed)
+    policy.add_skill(cfg.skill, task)
+    policy.set_trainable(base=False, skills=[cfg.skill])
+    policy.set_skill(cfg.skill)
+    trainable = [p for p in policy.parameters() if p.requires_grad]
+    optimizer = torch.optim.AdamW(trainable, lr=cfg.lr, weight_decay=0.0)
+    gen = torch.Generator().manual_seed(cfg.seed)
+
+    if cfg.cache_features:
+        t0 = time.perf_counter()
+        cache = build_feature_cache(policy, pre, ds)
+        cache_s = time.perf_counter() - t0
+        n = len(ds)
+
+        def next_batch(_step: int) -> dict:
+            idx = torch.randint(n, (min(cfg.batch_size, n),), generator=gen)
+            return {k: v[idx].to(cfg.device) for k, v in cache.items()}
+
+        with policy.cached_backbone():
+            result = _train_loop(policy, next_batch, cfg.steps, optimizer, f"finetune {cfg.skill}")
+    else:
+        cache_s = 0.0
+        loader = _loader(ds, cfg.batch_size, 0, cfg.seed)
+        result = _train_loop(policy, lambda _s: pre(next(loader)), cfg.steps, optimizer, f"finetune {cfg.skill}")
+    policy.eval()
+    training = {"phase": "finetune", **{k: (str(v) if isinstance(v, Path) else v)
+                                         for k, v in dataclasses.asdict(cfg).items()},
+                "seconds": round(result.seconds, 2), "step_ms": round(1000 * result.step_seconds, 2),
+                "feature_cache_s": round(cache_s, 2), "first_loss": result.first_loss,
+                "final_loss": result.final_loss, "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}
+    info = lib.register_skill(policy, cfg.skill, dataset=_dataset_info(ds, root), training=training)
+    total = time.perf_counter() - ready
+    result.extra = {"ready_to_registered_s": total, "feature_cache_s": cache_s, "skill_info": info}
+    print(f"finetune {cfg.skill}: {ds.meta.total_episodes} demos, {cfg.steps} steps in {result.seconds:.1f} s "
+          f"({1000 * result.step_seconds:.1f} ms/step, features cached in {cache_s:.1f} s), loss "
+          f"{result.first_loss:.3f} -> {result.final_loss:.3f}; registered {lib.skill_dir(cfg.skill)} "
+          f"{total:.1f} s after the dataset was ready")
+    return result
+
+
+def _finetune_act_baseline(cfg: FinetuneConfig, root: Path) -> TrainResult:
+    """Stock ACT baseline: every weight trains on the new skill (what the paper compares against)."""
+    if cfg.base_dir is None or cfg.output_dir is None:
+        raise ValueError("policy_type='act' needs base_dir (pretrained ACT) and output_dir.")
+    policy = ACTPolicy.from_pretrained(cfg.base_dir)
+    policy.config.device = cfg.device
+    ds = open_skill_dataset(root)
+    check_features(ds.meta, policy.config, root)
+    ds = open_skill_dataset(root, policy.config.chunk_size)
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(cfg.base_dir),
+                                         preprocessor_overrides={"device_processor": {"device": cfg.device}})
+    policy.to(cfg.device)
+    for p in policy.parameters():
+        p.requires_grad_(True)
+    optimizer = torch.optim.AdamW(policy.get_optim_params(), lr=policy.config.optimizer_lr,
+                                  weight_decay=policy.config.optimizer_weight_decay)
+    loader = _loader(ds, cfg.batch_size, 0, cfg.seed)
+    result = _train_loop(policy, lambda _s: pre(next(loader)), cfg.steps, optimizer, f"finetune act {cfg.skill}")
+    out = Path(cfg.output_dir)
+    policy.save_pretrained(out)
+    pre.save_pretrained(out)
+    post.save_pretrained(out)
+    print(f"finetune act {cfg.skill}: {cfg.steps} steps in {result.seconds:.1f} s, loss "
+          f"{result.first_loss:.3f} -> {result.final_loss:.3f}; saved {out} (all weights changed)")
+    return result
+
+
+__all__ = ["DatasetError", "FinetuneConfig", "PretrainConfig", "SkillLibraryError", "TrainResult",
+           "finetune", "open_skill_dataset", "pretrain"]
