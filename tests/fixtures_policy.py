@@ -41,7 +41,7 @@ def robot_features(image_size: int = 32, env_dim: int = ENV_DIM) -> dict:
 
 def make_skill_dataset(
     root: Path,
-    task: str,
+    task: str | list[str],
     *,
     seed: int,
     n_episodes: int = 2,
@@ -52,7 +52,7 @@ def make_skill_dataset(
 ) -> Path:
     """Write a real LeRobot dataset of `n_episodes` smooth joint-space trajectories for one skill.
 
-    Each skill (seed) moves the joints along its own sinusoid; images are colour fields that
+    `task` may list one task per episode (cycled) for a multi-task dataset. Each skill (seed) moves the joints along its own sinusoid; images are colour fields that
     follow the arm, so observations and actions are related and a policy can learn something.
     """
     rng = np.random.default_rng(seed)
@@ -67,7 +67,8 @@ def make_skill_dataset(
     amp = rng.uniform(0.2, 0.6, size=8).astype(np.float32)
     freq = rng.uniform(0.5, 1.5, size=8).astype(np.float32)
     yy, xx = np.mgrid[0:image_size, 0:image_size].astype(np.float32) / image_size
-    for _ in range(n_episodes):
+    tasks = [task] if isinstance(task, str) else list(task)
+    for ep in range(n_episodes):
         q0 = rng.normal(0.0, 0.1, size=8).astype(np.float32)
         obj = rng.uniform(-0.3, 0.3, size=env_dim).astype(np.float32)
         t = np.arange(n_frames + 1, dtype=np.float32) / FPS
@@ -78,7 +79,7 @@ def make_skill_dataset(
                 "observation.state": state.astype(np.float32),
                 "action": action.astype(np.float32),
                 "observation.environment_state": obj,
-                "task": task,
+                "task": tasks[ep % len(tasks)],
             }
             for c, cam in enumerate(CAMERAS):
                 img = np.stack(
