@@ -97,10 +97,25 @@ def _grasp_z(center_z: float, half_height: float) -> float:
     return center_z - half_height + 0.0015 + FINGERTIP
 
 
+def _grasp_yaw(k: Kitchen, item: str) -> float:
+    """Of the two finger axes that fit the item's sides, the one whose open fingers land farthest
+    from the neighbouring objects (e.g. along the board's short side, away from the cheese block)."""
+    pos, quat = k.object_pose(item)
+    best, best_clearance = 0.0, -1.0
+    for yaw in (_quarter(yaw_of(quat)), _half(_quarter(yaw_of(quat)) + math.pi / 2)):
+        axis = np.array([math.cos(yaw), math.sin(yaw)]) * (OPEN / 2 + 0.006)
+        fingers = [pos[:2] + axis, pos[:2] - axis]
+        others = [k.object_pose(o)[0][:2] for o in scene.OBJECTS if o not in (item, "board", "plate")]
+        clearance = min(np.linalg.norm(f - o) for f in fingers for o in others)
+        if clearance > best_clearance + 0.01:
+            best, best_clearance = yaw, clearance
+    return best
+
+
 def _pick_and_place(k: Kitchen, item: str) -> list[Waypoint]:
     pos, quat = k.object_pose(item)
     item_yaw = yaw_of(quat)
-    grasp_yaw = _quarter(item_yaw)
+    grasp_yaw = _grasp_yaw(k, item)
     h = HALF_HEIGHT[item]
     z_grasp = _grasp_z(pos[2], h)
     if item == "bread_bottom":

@@ -299,6 +299,7 @@ class Kitchen:
 
         self.skill = skill
         needed = SKILLS[skill].tool
+        self.return_home()
         if self.tool and self.tool != needed:
             self.data.eq_active[self._weld[self.tool]] = 0
             self._park_tool(self.tool)
@@ -308,6 +309,29 @@ class Kitchen:
         self.data.ctrl[7:9] = 0.0 if needed else 0.04
         mujoco.mj_forward(self.model, self.data)
         self._last_mouth = self._last_blade = None
+
+    def return_home(self, lift: float = 0.08, seconds: float = 2.0) -> None:
+        """Scripted move between skills: lift the hand straight up, then go to the home pose in joint
+        space (every skill, demonstrated or learned, starts from home)."""
+        from sim.ik import ArmIK
+
+        q = self.data.qpos[self._arm_qadr].copy()
+        if np.max(np.abs(q - scene.HOME_Q)) < 0.01:
+            return
+        ik = ArmIK(iterations=20)
+        ik.reset(q)
+        pos, _ = self.ee_pose()
+        q_lift = ik.solve(pos + (0.0, 0.0, lift), self.ee_rotation())
+        gripper = self.data.ctrl[7:9].copy()
+        for q_from, q_to, duration in ((q, q_lift, 0.25 * seconds), (q_lift, np.array(scene.HOME_Q), 0.75 * seconds)):
+            n = max(1, round(duration * FPS))
+            for i in range(1, n + 1):
+                s = i / n
+                self.data.ctrl[:7] = q_from + (3 * s**2 - 2 * s**3) * (q_to - q_from)
+                self.data.ctrl[7:9] = gripper
+                for _ in range(self.n_substeps):
+                    mujoco.mj_step(self.model, self.data)
+        self.settle(5)
 
     def _attach_tool(self, tool: str) -> None:
         m, d = self.model, self.data

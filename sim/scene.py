@@ -20,7 +20,8 @@ DH_ALPHA = (0.0, -math.pi / 2, math.pi / 2, math.pi / 2, -math.pi / 2, math.pi /
 FLANGE_D = 0.107
 Q_MIN = (-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159)
 Q_MAX = (2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159)
-HOME_Q = (0.0, 0.0, 0.0, -1.5708, 0.0, 1.5708, -0.7853)
+# Franka's 'ready' pose: hand over the table's near edge, pointing down, clear of the top camera.
+HOME_Q = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, -0.7853)
 # Position-servo gains of Menagerie's franka_fr3 (kv = kp / 10) and its torque limits.
 KP = (4500, 4500, 3500, 3500, 2000, 2000, 2000)
 FORCE = (87, 87, 87, 87, 12, 12, 12)
@@ -215,7 +216,7 @@ def _objects_xml() -> str:
         # Cheese block with a hidden cut plane the kitchen grows as the knife saws through.
         '<body name="cheese_block" pos="0 0 -1"><freejoint name="cheese_block_joint"/>'
         f'<geom name="cheese_block_geom" class="food" type="box" size="{_fmt(CHEESE_BLOCK)}" rgba="1 0.78 0.1 1" mass="0.15"/>'
-        f'<geom name="cheese_cut" class="visual" type="box" size="0.0012 {CHEESE_BLOCK[1] + 0.0005:.4f} 0.0001" rgba="0.35 0.22 0.02 0"/>'
+        f'<geom name="cheese_cut" class="visual" type="box" size="0.002 {CHEESE_BLOCK[1] + 0.0008:.4f} 0.0001" rgba="0.2 0.1 0.0 0"/>'
         "</body>",
         '<body name="butter_dish" pos="0 0 -1"><freejoint name="butter_dish_joint"/>'
         f'<geom name="butter_dish_geom" type="cylinder" size="{_fmt(BUTTER_DISH)}" rgba="0.3 0.45 0.8 1" mass="0.4"/>'
@@ -253,7 +254,7 @@ def _cameras() -> str:
         # Frontal view from across the table, looking back at the robot and the workspace.
         '<camera name="front" pos="1.15 0 0.55" xyaxes="0 1 0 -0.45 0 0.89" fovy="48"/>'
         # Top-down view over the workspace.
-        '<camera name="top" pos="0.45 0 1.05" xyaxes="0 -1 0 1 0 0" fovy="45"/>'
+        '<camera name="top" pos="0.50 -0.02 1.2" xyaxes="0 -1 0 1 0 0" fovy="42"/>'
     )
 
 
@@ -278,7 +279,7 @@ def kitchen_xml(config: SceneConfig = SceneConfig()) -> str:
 <worldbody>
 <light pos="0.4 0 1.5" dir="0 0 -1" directional="true" castshadow="false" diffuse="0.4 0.4 0.4"/>
 <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 -0.75" rgba="0.6 0.6 0.62 1"/>
-<geom name="table" type="box" size="0.6 0.6 0.05" pos="0.35 0 -0.05" rgba="0.93 0.9 0.84 1" friction="0.8 0.02 0.001"/>
+<geom name="table" type="box" size="0.6 0.6 0.05" pos="0.35 0 -0.05" rgba="0.45 0.52 0.6 1" friction="0.8 0.02 0.001"/>
 <geom name="serving_area" class="visual" type="box" size="{hx} {hy} 0.0005" pos="{sx} {sy} 0.0005" rgba="0.3 0.7 0.35 1"/>
 <geom name="robot_base" class="link" type="cylinder" size="0.09 0.03" pos="0 0 0.03"/>
 {_cameras()}

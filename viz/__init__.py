@@ -1,0 +1,1 @@
+"""Rerun logging and blueprints for episodes, rollouts and learning sessions."""
