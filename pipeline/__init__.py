@@ -1,0 +1,1 @@
+"""colada pipeline stages: convert, train, evaluate, deploy, skill library, CLI."""
