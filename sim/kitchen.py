@@ -283,10 +283,9 @@ class Kitchen:
         elif skill == "push_plate":
             (sx, sy), _ = scene.SERVING_AREA
             offset = np.array([sx, sy, 0.0]) - self.plate_center() * (1, 1, 0)
-            for name in ("plate", *FOOD):
-                if name == "plate" or self.on_plate(name):
-                    pos, quat = self.object_pose(name)
-                    self._put(name, (pos + offset)[:2], pos[2], 0.0, quat=quat)
+            for name in ["plate", *(f for f in FOOD if self.on_plate(f))]:
+                pos, quat = self.object_pose(name)
+                self._put(name, (pos + offset)[:2], pos[2], 0.0, quat=quat)
             mujoco.mj_forward(self.model, self.data)
         elif skill == "press_sandwich":
             self.progress.press_time = 1.0

@@ -216,7 +216,7 @@ def _objects_xml() -> str:
         # Cheese block with a hidden cut plane the kitchen grows as the knife saws through.
         '<body name="cheese_block" pos="0 0 -1"><freejoint name="cheese_block_joint"/>'
         f'<geom name="cheese_block_geom" class="food" type="box" size="{_fmt(CHEESE_BLOCK)}" rgba="1 0.78 0.1 1" mass="0.15"/>'
-        f'<geom name="cheese_cut" class="visual" type="box" size="0.002 {CHEESE_BLOCK[1] + 0.0008:.4f} 0.0001" rgba="0.2 0.1 0.0 0"/>'
+        f'<geom name="cheese_cut" class="visual" type="box" size="0.003 {CHEESE_BLOCK[1] + 0.0008:.4f} 0.0001" rgba="0.2 0.1 0.0 0"/>'
         "</body>",
         '<body name="butter_dish" pos="0 0 -1"><freejoint name="butter_dish_joint"/>'
         f'<geom name="butter_dish_geom" type="cylinder" size="{_fmt(BUTTER_DISH)}" rgba="0.3 0.45 0.8 1" mass="0.4"/>'

@@ -1,0 +1,30 @@
+# colada: thin targets over the `colada` CLI and pytest. Run `make help` for the list.
+SHELL := /bin/bash
+VENV ?= .venv
+BIN := $(VENV)/bin
+export MUJOCO_GL ?= egl
+export PYOPENGL_PLATFORM ?= egl
+
+# Python 3.12: on PATH first (a pyenv shim only counts if it really runs 3.12), then pyenv's versions.
+PYTHON312 ?= $(shell for p in python3.12 $$(pyenv root 2>/dev/null)/versions/3.12*/bin/python3.12 $$HOME/.pyenv/versions/3.12*/bin/python3.12; do \
+  $$p -c 'import sys; sys.exit(sys.version_info[:2] != (3, 12))' >/dev/null 2>&1 && { echo $$p; break; }; done)
+
+.PHONY: help install test demo bench-sim
+help:
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
+
+install: ## create .venv (Python 3.12) and install the locked dependency set
+	@if [ -z "$(PYTHON312)" ]; then echo "make install: Python 3.12 not found on PATH or in pyenv's versions. Install it (e.g. 'pyenv install 3.12' or 'uv python install 3.12') or pass PYTHON312=/path/to/python3.12." >&2; exit 1; fi
+	@[ -x $(BIN)/python ] || $(PYTHON312) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade "uv>=0.9"
+	$(BIN)/uv sync --locked --python $(BIN)/python
+	@echo "installed: $$($(BIN)/python --version) in $(VENV); run 'make test' or 'make demo'"
+
+test: ## run the test suite (offline)
+	HF_HUB_OFFLINE=1 $(BIN)/python -m pytest -q
+
+demo: ## the main job: see README
+	$(BIN)/colada demo
+
+bench-sim: ## scripted-expert success per skill and sim speed
+	$(BIN)/colada bench-sim

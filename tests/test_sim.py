@@ -1,0 +1,165 @@
+"""The kitchen: experts succeed, success checks are honest, seeds reproduce, bad input is refused.
+Everything runs the real MuJoCo sim."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import sim
+from sim.bench import expert_episode
+from sim.env import KitchenEnv
+from sim.experts import make_expert
+from sim.kitchen import InvalidActionError, Kitchen
+from sim.skills import SKILLS, UnknownSkillError, get_skill
+from sim.tasks import TASKS, expert_controller, run_task
+
+# For each skill, the expert of a skill that shares its objects or tools: doing that instead must fail.
+WRONG_SKILL = {
+    "place_bread": "place_top_bread", "place_cheese": "slice_cheese", "place_lettuce": "place_tomato",
+    "place_tomato": "place_lettuce", "place_top_bread": "press_sandwich", "apply_butter": "press_sandwich",
+    "pour_pepper": "apply_butter", "slice_cheese": "place_cheese", "push_plate": "press_sandwich",
+    "press_sandwich": "apply_butter",
+}
+
+
+@pytest.fixture(scope="module")
+def kitchen() -> Kitchen:
+    k = Kitchen()
+    yield k
+    k.close()
+
+
+@pytest.mark.parametrize("skill", list(SKILLS))
+def test_expert_succeeds(kitchen: Kitchen, skill: str) -> None:
+    for seed in (11, 12):
+        ok, steps = expert_episode(skill, seed, kitchen)
+        assert ok, f"{skill} expert failed on seed {seed}"
+        assert steps < SKILLS[skill].max_steps
+
+
+@pytest.mark.parametrize("skill", list(SKILLS))
+def test_do_nothing_fails(kitchen: Kitchen, skill: str) -> None:
+    spec = SKILLS[skill]
+    kitchen.reset(3, skill, spec.preconditions)
+    hold = kitchen.joint_state()
+    for _ in range(spec.max_steps):
+        kitchen.step(hold)
+        assert not spec.success(kitchen), f"{skill} counted as done by a robot that did nothing"
+
+
+@pytest.mark.parametrize("skill", list(SKILLS))
+def test_wrong_skill_expert_fails(kitchen: Kitchen, skill: str) -> None:
+    spec, wrong = SKILLS[skill], WRONG_SKILL[skill]
+    kitchen.reset(4, skill, spec.preconditions)
+    kitchen.begin_skill(wrong)  # the robot picks the wrong skill (and its tool)
+    expert = make_expert(wrong, kitchen, seed=4)
+    for _ in range(spec.max_steps):
+        kitchen.step(expert.act())
+        assert not spec.success(kitchen), f"{skill} counted as done after {wrong}"
+
+
+def test_success_checks_see_the_effect(kitchen: Kitchen) -> None:
+    """Each check passes on the state its skill leaves (so the failures above are not vacuous)."""
+    for name, spec in SKILLS.items():
+        kitchen.reset(5, None, (*spec.preconditions, name))
+        kitchen.begin_skill(name)
+        kitchen.settle(20)
+        assert spec.success(kitchen), name
+
+
+def test_same_seed_same_episode() -> None:
+    runs = []
+    for _ in range(2):
+        env = KitchenEnv("apply_butter")
+        obs, _ = env.reset(seed=7)
+        expert = make_expert("apply_butter", env.kitchen, seed=7)
+        for _ in range(40):
+            obs, *_ = env.step(expert.act())
+        runs.append(obs)
+        env.close()
+    np.testing.assert_array_equal(runs[0]["environment_state"], runs[1]["environment_state"])
+    for cam in Kitchen.camera_names:
+        np.testing.assert_array_equal(runs[0]["pixels"][cam], runs[1]["pixels"][cam])
+
+
+def test_seeds_randomise_the_layout(kitchen: Kitchen) -> None:
+    layouts = []
+    for seed in (0, 1):
+        kitchen.reset(seed, "place_bread")
+        layouts.append(kitchen.environment_state())
+    assert np.abs(layouts[0] - layouts[1]).max() > 0.005
+
+
+def test_env_spaces_and_state_mode() -> None:
+    env = gym.make(sim.ENV_ID, skill="place_cheese")
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    assert set(obs["pixels"]) == {"front", "top", "wrist"}
+    assert obs["pixels"]["front"].shape == (96, 96, 3) and obs["pixels"]["front"].dtype == np.uint8
+    assert obs["agent_pos"].shape == (8,) and info["is_success"] is False
+    env.close()
+    state_env = gym.make(sim.ENV_ID, skill="place_cheese", obs_type="state")
+    obs, _ = state_env.reset(seed=0)
+    assert "pixels" not in obs and state_env.observation_space.contains(obs)
+
+
+def test_unknown_skill_lists_the_skills() -> None:
+    with pytest.raises(UnknownSkillError) as error:
+        gym.make(sim.ENV_ID, skill="make_coffee")
+    for name in SKILLS:
+        assert name in str(error.value)
+    with pytest.raises(UnknownSkillError):
+        get_skill("../x")
+
+
+@pytest.mark.parametrize("bad", [np.zeros(7), np.zeros((2, 8)), np.full(8, np.nan), np.r_[np.zeros(7), np.inf]])
+def test_bad_action_is_refused_and_sim_stays_usable(bad: np.ndarray) -> None:
+    env = KitchenEnv("place_bread", obs_type="state")
+    obs, _ = env.reset(seed=0)
+    with pytest.raises(InvalidActionError):
+        env.step(bad)
+    np.testing.assert_array_equal(env.kitchen.joint_state(), obs["agent_pos"])
+    obs, _, _, _, info = env.step(obs["agent_pos"])
+    assert np.all(np.isfinite(obs["agent_pos"])) and info["skill"] == "place_bread"
+
+
+def _bread_region_change(kitchen: Kitchen, effect: str, camera: str = "top") -> float:
+    kitchen.reset(2, None, ("place_bread", "place_lettuce", "place_tomato") if effect == "pour_pepper"
+                  else ("place_bread",))
+    before = kitchen.render(camera).astype(int)
+    kitchen.apply_effect(effect)
+    kitchen.settle(10)
+    return float(np.abs(kitchen.render(camera).astype(int) - before).sum(-1).astype(bool).mean())
+
+
+@pytest.mark.parametrize("effect", ["apply_butter", "pour_pepper", "slice_cheese"])
+def test_progress_is_visible_in_the_images(kitchen: Kitchen, effect: str) -> None:
+    """Butter, pepper and the cut change what the top camera sees."""
+    assert _bread_region_change(kitchen, effect) > 0.001
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_task_episode_carries_state_over(task: str) -> None:
+    env = KitchenEnv(TASKS[task][0], obs_type="state")
+    result = run_task(env, task, expert_controller(seed=1), seed=1)
+    assert result.task_success, (task, result.success)
+    assert env.kitchen.on_plate("bread_top") and env.kitchen.on_plate("bread_bottom")
+
+
+def test_lerobot_env_plugin() -> None:
+    """`--env.type=colada` resolves through LeRobot's own plugin discovery and factory."""
+    from lerobot.envs.configs import EnvConfig
+    from lerobot.envs.factory import make_env
+    from lerobot.utils.import_utils import register_third_party_plugins
+
+    register_third_party_plugins()
+    config = EnvConfig.get_choice_class("colada")(task="pour_pepper")
+    vec = make_env(config, n_envs=1)["colada"][0]
+    obs, _ = vec.reset(seed=[0])
+    assert obs["pixels"]["wrist"].shape == (1, 96, 96, 3)
+    assert vec.call("task_description")[0] == SKILLS["pour_pepper"].description
+    obs, _, _, _, info = vec.step(obs["agent_pos"])
+    assert "is_success" in info
+    vec.close()
