@@ -282,6 +282,7 @@ class SkillLibrary:
     def record_evaluation(self, skill: str, results: dict[str, Any]) -> SkillInfo:
         """Fill the evaluation slot of a skill's metadata (atomic replace of skill.json)."""
         with self._lock():
+            self._clean_stale_tmp()
             info = self.skill_info(skill)
             info.evaluation = {**results, "recorded": _now()}
             path = self.skill_dir(skill) / SKILL_META
