@@ -141,6 +141,7 @@ class EpisodeWriter:
         self._last_flush_wall = time.monotonic()
         self._last_t: int | None = None
         self.steps = 0
+        self.write_seconds = 0.0  # wall time spent in log_* calls (the recording overhead)
         self._closed = False
 
     # -- logging -----------------------------------------------------------------------------------------
@@ -153,6 +154,7 @@ class EpisodeWriter:
         ee_pose: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         """Log what the robot observed at time ``t_ns`` (ns, sim or monotonic clock)."""
+        start = time.perf_counter()
         joints = [
             JointState(name=n, position=float(p)) for n, p in zip(self.info.joint_names, joint_positions, strict=True)
         ]
@@ -164,17 +166,20 @@ class EpisodeWriter:
         if ee_pose is not None:
             self._json[TOPIC_EE_POSE].log(_pose_json(ee_pose), log_time=t_ns)
         self._tick(t_ns)
+        self.write_seconds += time.perf_counter() - start
 
     def log_action(
         self, t_ns: int, action: np.ndarray, ee_target: tuple[np.ndarray, np.ndarray] | None = None
     ) -> None:
         """Log the action commanded at ``t_ns`` (it applies from this time on) and the Cartesian target."""
+        start = time.perf_counter()
         msg = {"names": list(self.info.action_names or self.info.joint_names), "position": np.asarray(action, dtype=np.float64).tolist()}
         self._json[TOPIC_ACTION].log(msg, log_time=t_ns)
         if ee_target is not None:
             self._json[TOPIC_EE_TARGET].log(_pose_json(ee_target), log_time=t_ns)
         self.steps += 1
         self._tick(t_ns)
+        self.write_seconds += time.perf_counter() - start
 
     def _image_message(self, t_ns: int, cam: str, img: np.ndarray) -> RawImage | CompressedImage:
         img = np.ascontiguousarray(img, dtype=np.uint8)

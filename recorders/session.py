@@ -38,6 +38,7 @@ class EpisodeResult:
     steps: int
     seconds: float  # wall time
     control: Control | None = None  # the control that ended it, if any
+    write_seconds: float = 0.0  # wall time spent writing MCAP
 
     def line(self) -> str:
         outcome = {True: "success", False: "failure", None: "unknown"}[self.success]
@@ -135,16 +136,16 @@ class RecordingSession:
         except BaseException:
             writer.close(success=None, notes="recording raised")
             raise
-        steps = writer.steps
+        steps, written = writer.steps, writer.write_seconds
         if control in (Control.DISCARD, Control.RERECORD):
             writer.discard()
-            return EpisodeResult(None, index, seed, None, steps, time.perf_counter() - t_wall, control)
+            return EpisodeResult(None, index, seed, None, steps, time.perf_counter() - t_wall, control, written)
         if control is Control.SUCCESS:
             success = True
         elif control is Control.FAILURE:
             success = False
         writer.close(success=success, notes=notes, ended_by=control.value if control else "env")
-        return EpisodeResult(path, index, seed, success, steps, time.perf_counter() - t_wall, control)
+        return EpisodeResult(path, index, seed, success, steps, time.perf_counter() - t_wall, control, written)
 
     def _log_obs(self, writer: EpisodeWriter, obs: dict) -> None:
         k = self.kitchen
@@ -214,7 +215,7 @@ def record(
             episode_seed = None if seed is None else seed + len(results)
             result = session.record_episode(source, seed=episode_seed, max_steps=max_steps, notes=notes)
             results.append(result)
-            print(result.line(), flush=True)
+            print(f"{skill}  {result.line()}", flush=True)
             kept += result.path is not None
             if result.control is Control.QUIT:
                 break

@@ -58,6 +58,21 @@ def test_record_writes_one_foxglove_mcap_per_episode(recorded, capsys):
     assert len(rec.topics["/joint_states"].times) == len(t) + 1  # plus the final observation
 
 
+def test_recording_opens_in_rerun_with_native_images(recorded):
+    """Rerun's own MCAP reader decodes our foxglove.RawImage cameras to images and sees the metadata
+    (Foxglove itself cannot run here; it keys on the exact foxglove.* schema names checked above)."""
+    from rerun.experimental import McapReader
+
+    out, results = recorded
+    columns: dict[str, set[str]] = {}
+    for chunk in McapReader(results[0].path, timeline_type="duration").stream().to_chunks():
+        columns.setdefault(str(chunk.entity_path), set()).update(chunk.to_record_batch().schema.names)
+    for cam in ("front", "top", "wrist"):
+        assert {"Image:buffer", "Image:format"} <= columns[camera_topic(cam)]
+    assert "foxglove.JointStates:message" in columns["/joint_states"]
+    assert {"colada.episode", "colada.outcome"} <= columns["/__mcap_metadata"]
+
+
 def _replay(skill: str, seed: int, actions: np.ndarray):
     """Reset a fresh env with the episode's seed and execute the dataset's actions."""
     env = gym.make("colada/Kitchen-v0", skill=skill, obs_type="pixels_agent_pos", image_size=(96, 96))
