@@ -62,7 +62,7 @@ class Scales:
 
 
 class ScriptedDevice(TeleopDevice):
-    """Replays ``commands`` (one per step, the last one repeats) and sends ``controls`` at given steps."""
+    """Replays ``commands`` (one per step, the last one repeats); sends ``controls[n]`` once n commands were given."""
 
     name = "scripted-teleop"
 
@@ -79,7 +79,7 @@ class ScriptedDevice(TeleopDevice):
         return np.asarray(lin, float), np.asarray(ang, float), float(grip)
 
     def poll_controls(self) -> list[Control]:
-        c = self._controls.pop(self._step - 1, None)  # the control attached to the step just commanded
+        c = self._controls.pop(self._step, None)
         return [c] if c else []
 
 
@@ -268,11 +268,11 @@ class TeleopSource(Source):
 
     def act(self, observation: dict) -> np.ndarray:
         lin, ang, gripper = self.teleop_device.ee_velocity_command()
-        return np.asarray(self._controller.step(lin, ang, gripper), dtype=np.float32)
+        return np.asarray(self._controller.command(lin, ang, gripper), dtype=np.float32)
 
     @property
     def ee_target(self) -> tuple[np.ndarray, np.ndarray] | None:
-        return self._controller.target if self._controller is not None else None
+        return self._controller.ee_target if self._controller is not None else None
 
     def poll_controls(self) -> list[Control]:
         return self.teleop_device.poll_controls()

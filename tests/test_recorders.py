@@ -158,7 +158,6 @@ def test_episode_controls_discard_rerecord_mark_and_resume(tmp_path, capsys):
 
 
 def test_teleop_path_with_scripted_device_moves_the_arm(tmp_path, capsys):
-    pytest.importorskip("sim.teleop", reason="sim.teleop.CartesianController not written yet")
     from recorders.teleop import TeleopSource
 
     device = ScriptedDevice([((0.1, 0.0, 0.0), (0, 0, 0), 0.08)] * 20 + [((0.0, 0.0, 0.1), (0, 0, 0), 0.0)] * 20,
