@@ -72,6 +72,7 @@ class ConvertConfig:
     repo_id: str | None = None  # dataset repo id stored in metadata [colada/<skill>]
     robot_type: str | None = None  # [topic map's, else the recording's robot]
     image_writer_threads: int = 2  # LeRobot's async PNG writers (about 25% faster on 2 cores than none)
+    streaming_encoding: bool = True  # video: encode while frames are added, no PNG round trip (~2.4x faster)
 
 
 @dataclass
@@ -356,7 +357,8 @@ def _write(
         repo_id = cfg.repo_id or f"colada/{skill}"
         if target.exists():
             shutil.copytree(target, work)
-            ds = LeRobotDataset.resume(repo_id, root=work, image_writer_threads=cfg.image_writer_threads)
+            ds = LeRobotDataset.resume(repo_id, root=work, image_writer_threads=cfg.image_writer_threads,
+                                       streaming_encoding=cfg.streaming_encoding)
             why = _same_features(ds.meta.features, features)
             if why is None and ds.meta.fps != episodes[0].fps:
                 why = f"fps {episodes[0].fps} here, {ds.meta.fps} in the dataset"
@@ -366,7 +368,8 @@ def _write(
             robot_type = cfg.robot_type or topic_map.robot_type or episodes[0].info.get("robot") or None
             ds = LeRobotDataset.create(repo_id, fps=episodes[0].fps, features=features, root=work,
                                        robot_type=robot_type, use_videos=cfg.video,
-                                       image_writer_threads=cfg.image_writer_threads)
+                                       image_writer_threads=cfg.image_writer_threads,
+                                       streaming_encoding=cfg.streaming_encoding)
         log = read_episode_log(work)
         start_index = ds.meta.total_episodes
         try:

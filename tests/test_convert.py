@@ -73,13 +73,14 @@ def test_video_round_trip_within_codec_tolerance(tmp_path):
         np.testing.assert_array_equal(ds[t]["action"].numpy(), data["action"][t])
 
 
-def test_append_dedup_and_success_filter(tmp_path):
-    rec, cfg = tmp_path / "rec", ConvertConfig(datasets_dir=tmp_path / "ds", video=False, only_success=True)
+@pytest.mark.parametrize("video", [False, True], ids=["png", "video"])
+def test_append_dedup_and_success_filter(tmp_path, video):
+    rec, cfg = tmp_path / "rec", ConvertConfig(datasets_dir=tmp_path / "ds", video=video, only_success=True)
     write_episode(rec / "episode_000000.mcap", steps=10, seed=0, success=True)
     write_episode(rec / "episode_000001.mcap", steps=10, seed=1, success=False)
     first = convert("place_bread", rec, cfg)
     assert [p.name for p in first.added] == ["episode_000000.mcap"]
-    write_episode(rec / "episode_000002.mcap", steps=12, seed=2, success=True)
+    appended = write_episode(rec / "episode_000002.mcap", steps=12, seed=2, success=True)
     second = convert("place_bread", rec, cfg)  # same folder again: only the new file is added
     assert [p.name for p in second.added] == ["episode_000002.mcap"]
     assert {p.name for p, _ in second.skipped} == {"episode_000000.mcap", "episode_000001.mcap"}
@@ -87,6 +88,10 @@ def test_append_dedup_and_success_filter(tmp_path):
     assert ds.meta.total_episodes == 2 and ds.meta.total_frames == 22
     log = [json.loads(x) for x in (tmp_path / "ds/place_bread/meta/colada_episodes.jsonl").read_text().splitlines()]
     assert [e["source"] for e in log] == ["episode_000000.mcap", "episode_000002.mcap"]
+    last = ds[ds.meta.total_frames - 1]  # the appended episode reads back (video: from the appended file)
+    assert int(last["episode_index"]) == 1
+    img = last["observation.images.front"].numpy().transpose(1, 2, 0) * 255
+    assert np.abs(img - appended["images"]["front"][-1]).mean() < (6.0 if video else 0.5)
 
 
 def test_episode_with_a_gap_is_rejected_with_reason(tmp_path):
