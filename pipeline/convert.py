@@ -28,6 +28,7 @@ from pipeline.mcap_io import (
     JOINT_STATE_SCHEMAS,
     McapInputError,
     Recording,
+    check_file,
     image_array,
     joint_vector,
     json_vector,
@@ -35,6 +36,7 @@ from pipeline.mcap_io import (
 )
 from pipeline.topic_map import TopicMap, load_topic_map
 
+IN_MEMORY_BYTES = 512 * 2**20  # files larger than this are read in two passes (see load_episode)
 SKILL_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 EPISODES_FILE = "meta/colada_episodes.jsonl"
 META_EPISODE, META_OUTCOME = "colada.episode", "colada.outcome"  # written by recorders.mcap_writer
@@ -134,7 +136,12 @@ def load_episode(
 ) -> EpisodeFrames:
     """Read one MCAP episode and resample it; raises McapInputError naming the file and the problem."""
     path = Path(path)
-    rec = read_recording(path, topics={s.topic for s in topic_map.features.values()})
+    feature_topics = {s.topic for s in topic_map.features.values()}
+    image_topics = {s.topic for s in topic_map.features.values() if s.is_image}
+    # Large files (long or high-resolution recordings): hold no image payloads in the first pass and
+    # fetch only the frames the grid uses in a second one.
+    two_pass = check_file(path).stat().st_size > IN_MEMORY_BYTES
+    rec = read_recording(path, topics=feature_topics, keep=(lambda t, i: t not in image_topics) if two_pass else None)
     _check_topics(rec, topic_map)
     info = rec.metadata.get(META_EPISODE, {})
     fps = fps or topic_map.fps or (int(info["fps"]) if info.get("fps") else None)
@@ -142,8 +149,8 @@ def load_episode(
         raise McapInputError(path, "no fps: give one (config or topic map), the file has no colada.episode fps")
     max_age_ns = int((1.5 / fps if max_age_s is None else max_age_s) * 1e9)
 
-    starts = [rec.topics[s.topic].times[0] for s in topic_map.features.values()]
-    ends = [rec.topics[s.topic].times[-1] for s in topic_map.features.values()]
+    starts = [rec.topics[t].times[0] for t in feature_topics]
+    ends = [rec.topics[t].times[-1] for t in feature_topics]
     t0, t1 = int(max(starts)), int(min(ends))
     period_ns = 1e9 / fps
     n = int(np.floor((t1 - t0) / period_ns)) + 1 if t1 >= t0 else 0
@@ -151,8 +158,7 @@ def load_episode(
         raise McapInputError(path, f"too short: {max(n, 0)} frame(s) at {fps} fps where all topics overlap")
     grid = t0 + np.round(np.arange(n) * period_ns).astype(np.int64)
 
-    frames: dict[str, np.ndarray] = {}
-    names: dict[str, list[str]] = {}
+    selected: dict[str, np.ndarray] = {}
     for key, src in topic_map.features.items():
         td = rec.topics[src.topic]
         idx = resample_indices(td.times, grid)
@@ -166,8 +172,21 @@ def load_episode(
                 f"(t={grid[k] / 1e9:.3f} s; latest is {age[k] / 1e9:.3f} s old)" if idx[k] >= 0 else
                 f"topic {src.topic} ({key}): no message before frame {k} (t={grid[k] / 1e9:.3f} s)",
             )
+        selected[key] = idx
+    if two_pass and image_topics:
+        needed = {t: set() for t in image_topics}
+        for key, src in topic_map.features.items():
+            if src.is_image:
+                needed[src.topic].update(selected[key].tolist())
+        second = read_recording(path, topics=image_topics, keep=lambda t, i: i in needed[t])
+        for t in image_topics:
+            rec.topics[t].payloads = second.topics[t].payloads
+
+    frames: dict[str, np.ndarray] = {}
+    names: dict[str, list[str]] = {}
+    for key, src in topic_map.features.items():
         try:
-            frames[key], entry_names = _extract(td, src, idx, key)
+            frames[key], entry_names = _extract(rec.topics[src.topic], src, selected[key], key)
         except Exception as exc:  # noqa: BLE001 - any decode failure is this file's problem, reported as such
             raise McapInputError(path, f"topic {src.topic} ({key}): cannot read messages: {exc}") from exc
         if entry_names is not None:
@@ -291,9 +310,11 @@ def read_episode_log(root: Path) -> list[dict]:
 
 
 def convert(
-    skill: str, recordings: str | Path | Iterable[str | Path], config: ConvertConfig | None = None
+    skill: str, recordings: str | Path | Iterable[str | Path] | None = None, config: ConvertConfig | None = None
 ) -> ConvertReport:
-    """Convert MCAP episodes of ``skill`` into (or append them to) ``datasets_dir/<skill>``."""
+    """Convert MCAP episodes of ``skill`` (files or folders; default ``recordings/<skill>``) into, or append
+    them to, ``datasets_dir/<skill>``. Raises ConversionError (nothing written) on bad input unless
+    ``skip_invalid``; already converted files (same sha256) are skipped."""
     cfg = config or ConvertConfig()
     check_skill_name(skill)
     t_start = time.perf_counter()
@@ -301,7 +322,7 @@ def convert(
     datasets_dir = Path(cfg.datasets_dir)
     target = datasets_dir / skill
     report = ConvertReport(skill=skill, root=target)
-    files = expand_recordings(recordings)
+    files = expand_recordings(Path("recordings") / skill if recordings is None else recordings)
     if not files:
         raise ConversionError(f"no MCAP recordings found in {recordings}")
     known = {e["sha256"] for e in read_episode_log(target)}

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import io
 import json
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -90,13 +90,13 @@ def check_file(path: str | Path) -> Path:
 
 @dataclass
 class TopicData:
-    """All messages of one topic in file order: log times (ns) and undecoded payloads."""
+    """All messages of one topic in file order: log times (ns) and the undecoded payloads that were kept."""
 
     topic: str
     schema_name: str
     message_encoding: str
-    times: np.ndarray  # int64 ns
-    payloads: list[bytes]
+    times: np.ndarray  # int64 ns, every message
+    payloads: dict[int, bytes]  # message index -> payload, for the messages kept
     _decode: Any = field(repr=False, default=None)
 
     def decode(self, i: int) -> Any:
@@ -114,8 +114,14 @@ class Recording:
     all_topics: list[str]  # every topic with a channel in the file
 
 
-def read_recording(path: str | Path, topics: Iterable[str] | None = None) -> Recording:
-    """Read an indexed (finished) MCAP file; truncated, corrupt or non-MCAP input raises McapInputError."""
+def read_recording(
+    path: str | Path, topics: Iterable[str] | None = None, keep: Callable[[str, int], bool] | None = None
+) -> Recording:
+    """Read an indexed (finished) MCAP file; truncated, corrupt or non-MCAP input raises McapInputError.
+
+    All log times are read; ``keep(topic, index)`` says which payloads to hold in memory (default: all),
+    so a large recording can be read in two passes: times first, then only the messages a frame uses.
+    """
     path = check_file(path)
     factories = decoder_factories()
     try:
@@ -132,13 +138,17 @@ def read_recording(path: str | Path, topics: Iterable[str] | None = None) -> Rec
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
             attachments = {a.name: bytes(a.data) for a in reader.iter_attachments()}
             wanted = None if topics is None else set(topics)
-            acc: dict[str, tuple[Schema | None, Any, list[int], list[bytes]]] = {}
+            acc: dict[str, tuple[Schema | None, Any, list[int], dict[int, bytes]]] = {}
             for schema, channel, message in reader.iter_messages(topics=wanted, log_time_order=False):
                 entry = acc.get(channel.topic)
                 if entry is None:
-                    entry = acc[channel.topic] = (schema, channel, [], [])
+                    entry = acc[channel.topic] = (schema, channel, [], {})
+                elif entry[1].id != channel.id and (entry[0] and entry[0].name) != (schema and schema.name):
+                    raise McapInputError(path, f"topic {channel.topic} has channels with different schemas "
+                                               f"({entry[0] and entry[0].name}, {schema and schema.name})")
+                if keep is None or keep(channel.topic, len(entry[2])):
+                    entry[3][len(entry[2])] = message.data
                 entry[2].append(message.log_time)
-                entry[3].append(message.data)
     except McapInputError:
         raise
     except Exception as exc:  # noqa: BLE001 - mcap, zstd/lz4 and struct errors all mean a corrupt file
@@ -159,7 +169,7 @@ def read_recording(path: str | Path, topics: Iterable[str] | None = None) -> Rec
         if channel.topic not in out and (wanted is None or channel.topic in wanted):
             schema = summary.schemas.get(channel.schema_id)
             out[channel.topic] = TopicData(
-                channel.topic, schema.name if schema else "", channel.message_encoding, np.zeros(0, np.int64), [],
+                channel.topic, schema.name if schema else "", channel.message_encoding, np.zeros(0, np.int64), {},
                 _decoder(factories, channel.message_encoding, schema),
             )
     all_topics = sorted({c.topic for c in summary.channels.values()})

@@ -61,6 +61,19 @@ def test_png_round_trip_is_exact_and_card_written(tmp_path):
     assert (tmp_path / "ds" / "place_bread" / "meta" / "stats.json").exists()
 
 
+def test_two_pass_reading_of_large_files_gives_the_same_frames(tmp_path, monkeypatch):
+    import pipeline.convert as convert_mod
+
+    path = tmp_path / "e.mcap"
+    write_episode(path, steps=15)
+    one = load_episode(path, load_topic_map("colada"))
+    monkeypatch.setattr(convert_mod, "IN_MEMORY_BYTES", 0)  # every file counts as large
+    two = load_episode(path, load_topic_map("colada"))
+    assert one.frames.keys() == two.frames.keys()
+    for key in one.frames:
+        np.testing.assert_array_equal(one.frames[key], two.frames[key])
+
+
 def test_video_round_trip_within_codec_tolerance(tmp_path):
     data = write_episode(tmp_path / "rec" / "episode_000000.mcap", steps=20)
     convert("place_bread", tmp_path / "rec", ConvertConfig(datasets_dir=tmp_path / "ds", video=True))

@@ -8,8 +8,8 @@ says unknown when the skill is not in the library.
 
 precision = correct matches / matches (a wrong match executes the wrong skill);
 recall    = correct matches / requests whose skill is in the library.
-The rule is fitted on the calibration split (maximum recall with precision >= target) and
-reported on the held-out test split.
+The rule is fitted on the calibration split (maximum correct - 5 x wrong matches: a wrong
+execution costs five unneeded questions) and reported on the held-out test split.
 
 Usage: python -m pipeline.agent.calibration [--encoder minilm] [--write]
 """
@@ -105,19 +105,20 @@ def _evaluate(rows, threshold: float, margin: float) -> dict:
     }
 
 
-def fit(rows, strategy: Strategy, precision_target: float) -> tuple[float, float]:
-    """Threshold and margin with the highest recall at precision >= target (ties: stricter)."""
+def fit(rows, strategy: Strategy, wrong_cost: float) -> tuple[float, float]:
+    """Threshold and margin maximising correct matches - wrong_cost x wrong matches (a wrong
+    execution costs `wrong_cost` times an unnecessary question); ties go to the stricter rule."""
     best_key, best = None, (float(THRESHOLDS[-1]), 0.0)
     for m in (MARGINS if strategy.use_margin else (0.0,)):
         for t in THRESHOLDS:
             e = _evaluate(rows, float(t), m)
-            key = (e["precision"] >= precision_target, e["recall"] if e["precision"] >= precision_target else e["precision"], t, m)
+            key = (e["correct"] - wrong_cost * e["wrong"], t, m)
             if best_key is None or key > best_key:
                 best_key, best = key, (float(t), float(m))
     return best
 
 
-def calibrate(encoder: TextEncoder, precision_target: float = 0.97,
+def calibrate(encoder: TextEncoder, wrong_cost: float = 5.0,
               skills_file: Path = DATA_DIR / "default_skills.yaml",
               lexicon_file: Path = DATA_DIR / "lexicon.yaml",
               paraphrases_file: Path = DATA_DIR / "paraphrases.yaml") -> list[dict]:
@@ -128,7 +129,7 @@ def calibrate(encoder: TextEncoder, precision_target: float = 0.97,
     for s in STRATEGIES:
         calib = _candidates(encoder, s, splits["calib"], skills_file, lexicon)
         test = _candidates(encoder, s, splits["test"], skills_file, lexicon)
-        t, m = fit(calib, s, precision_target)
+        t, m = fit(calib, s, wrong_cost)
         report.append({"strategy": s.name, "threshold": t, "margin": m, "verb_check": s.verb_check, "object_check": s.object_check,
                        "calib": _evaluate(calib, t, m), "test": _evaluate(test, t, m)})
     return report
@@ -165,11 +166,11 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--encoder", default="minilm", choices=["minilm", "clip"])
     ap.add_argument("--clip-model", default=EncoderConfig.clip_model)
-    ap.add_argument("--precision-target", type=float, default=0.97)
+    ap.add_argument("--wrong-cost", type=float, default=5.0, help="cost of a wrong match, in unneeded questions")
     ap.add_argument("--write", action="store_true", help="store the rule in data/thresholds.yaml")
     args = ap.parse_args(argv)
     enc = make_encoder(EncoderConfig(name=args.encoder, clip_model=args.clip_model))
-    report = calibrate(enc, args.precision_target)
+    report = calibrate(enc, args.wrong_cost)
     print(format_report(report, args.encoder))
     if args.write:
         write_thresholds(report, args.encoder)

@@ -98,9 +98,12 @@ class Lexicon:
         return self.verb_to_class.get(head) if head else None
 
     def object_word(self, text: str, vocabulary: set[str]) -> str | None:
-        """First word after the head verb that names an object the library knows about."""
+        """First word after the head verb (from the start when the head is no known verb, as in
+        "bread on the plate") that names an object the library knows about."""
         ws = [w for w in words(text) if w not in self.politeness]
-        return next((w for w in ws[1:] if w in vocabulary and w not in self.non_objects), None)
+        if ws and ws[0] in self.verb_to_class:
+            ws = ws[1:]
+        return next((w for w in ws if w in vocabulary and w not in self.non_objects), None)
 
 
 class SkillMatcher:

@@ -14,7 +14,7 @@ minilm:
   object_check: true
   calibration:
     strategy: phrasing set + verb + object + margin
-    test_precision: 0.955
-    test_recall: 0.75
-    calib_precision: 0.983
-    calib_recall: 0.728
+    test_precision: 0.957
+    test_recall: 0.775
+    calib_precision: 0.981
+    calib_recall: 0.777
