@@ -136,16 +136,19 @@ class BenchConfig:
     threads: int = 0
 
 
-def _time_call(fn, reps: int, warmup: int = 3) -> float:
-    """Median seconds of `fn()` over `reps` calls."""
+def _time_interleaved(fns: dict[str, callable], reps: int, warmup: int = 3) -> dict[str, float]:
+    """Median seconds per call of each function, calls interleaved round by round so that load
+    changes on a shared machine hit every variant alike."""
     for _ in range(warmup):
-        fn()
-    times = []
+        for fn in fns.values():
+            fn()
+    times: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(reps):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+        for k, fn in fns.items():
+            t = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t)
+    return {k: statistics.median(v) for k, v in times.items()}
 
 
 def _lerobot_peft_step_s(cfg: BenchConfig, base_dir: Path, ds_root: Path, target_modules: str) -> tuple[float, float]:
@@ -211,11 +214,10 @@ def run(cfg: BenchConfig) -> list[tuple[str, str, str, str]]:
         torch.testing.assert_close(merged.predict_action_chunk(batch), lora_policy.predict_action_chunk(batch),
                                    rtol=1e-4, atol=1e-5)  # merging is the same function
     with torch.no_grad():
-        t_stock = _time_call(lambda: stock.predict_action_chunk(batch), cfg.latency_reps)
-        t_lora = _time_call(lambda: lora_policy.predict_action_chunk(batch), cfg.latency_reps)
-        t_merged = _time_call(lambda: merged.predict_action_chunk(batch), cfg.latency_reps)
-        t_stock2 = _time_call(lambda: stock.predict_action_chunk(batch), cfg.latency_reps)  # drift check
-    t_stock = min(t_stock, t_stock2)
+        t = _time_interleaved({"stock": lambda: stock.predict_action_chunk(batch),
+                               "lora": lambda: lora_policy.predict_action_chunk(batch),
+                               "merged": lambda: merged.predict_action_chunk(batch)}, cfg.latency_reps)
+    t_stock, t_lora, t_merged = t["stock"], t["lora"], t["merged"]
     rows.append(("chunk inference, stock ACT", f"{1e3 * t_stock:.1f} ms", "-", "reference"))
     rows.append(("chunk inference, ACT-LoRA adapter active", f"{1e3 * t_lora:.1f} ms ({t_lora / t_stock:.2f}x)",
                  "<= 1.05x", _verdict(t_lora / t_stock <= 1.05)))

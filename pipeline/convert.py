@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import re
 import shutil
 import tempfile
 import time
@@ -35,11 +34,11 @@ from pipeline.mcap_io import (
     read_recording,
 )
 from pipeline.topic_map import TopicMap, load_topic_map
+from recorders.mcap_writer import META_EPISODE, META_OUTCOME
+from recorders.session import check_skill
 
 IN_MEMORY_BYTES = 512 * 2**20  # files larger than this are read in two passes (see load_episode)
-SKILL_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 EPISODES_FILE = "meta/colada_episodes.jsonl"
-META_EPISODE, META_OUTCOME = "colada.episode", "colada.outcome"  # written by recorders.mcap_writer
 
 
 class ConversionError(ValueError):
@@ -48,15 +47,6 @@ class ConversionError(ValueError):
     def __init__(self, message: str, rejected: Sequence[tuple[Path, str]] = ()) -> None:
         self.rejected = list(rejected)
         super().__init__(message)
-
-
-def check_skill_name(skill: str) -> str:
-    """Skill names become folder names: letters, digits, '_' and '-' only (no path characters)."""
-    if not isinstance(skill, str) or not SKILL_NAME.match(skill):
-        raise ValueError(
-            f"invalid skill name {skill!r}: use 1-64 letters, digits, '_' or '-' (no '/', '..' or spaces)"
-        )
-    return skill
 
 
 @dataclass
@@ -316,7 +306,7 @@ def convert(
     them to, ``datasets_dir/<skill>``. Raises ConversionError (nothing written) on bad input unless
     ``skip_invalid``; already converted files (same sha256) are skipped."""
     cfg = config or ConvertConfig()
-    check_skill_name(skill)
+    check_skill(skill)
     t_start = time.perf_counter()
     topic_map = load_topic_map(cfg.topic_map)
     datasets_dir = Path(cfg.datasets_dir)

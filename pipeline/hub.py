@@ -14,7 +14,7 @@ from pathlib import Path
 
 from huggingface_hub import snapshot_download
 
-from pipeline.convert import check_skill_name
+from recorders.session import check_skill
 from pipeline.dataset_card import card_summary, write_card
 
 
@@ -38,7 +38,7 @@ def push(
     """Upload datasets/<skill> to the dataset repo ``repo_id``; returns the repo URL."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    check_skill_name(skill)
+    check_skill(skill)
     _check_repo_id(repo_id)
     root = Path(datasets_dir) / skill
     if not (root / "meta" / "info.json").is_file():
@@ -64,7 +64,7 @@ def pull(
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     _check_repo_id(repo_id)
-    skill = check_skill_name(skill or repo_id.split("/")[1])
+    skill = check_skill(skill or repo_id.split("/")[1])
     datasets_dir = Path(datasets_dir)
     target = datasets_dir / skill
     if target.exists() and not overwrite:

@@ -10,10 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from mcap.reader import make_reader
-
 from pipeline.mcap_io import McapInputError, check_file
-from recorders.mcap_rewrite import rewrite
+from recorders.mcap_rewrite import is_complete, rewrite
 
 META_RECOVERED = "colada.recovered"
 
@@ -32,15 +30,6 @@ class RecoverReport:
             return f"{self.path}: already a complete MCAP, nothing to do"
         return (f"{self.path}: truncated ({self.error or 'no footer'}); wrote {self.output} with "
                 f"{self.messages} messages on {self.channels} channels")
-
-
-def is_complete(path: str | Path) -> bool:
-    """True when ``path`` is an MCAP file whose summary (index) reads."""
-    try:
-        with open(path, "rb") as f:
-            return make_reader(f).get_summary() is not None
-    except Exception:  # noqa: BLE001 - any failure to read the index means not complete
-        return False
 
 
 def recover(path: str | Path, output: str | Path | None = None) -> RecoverReport:

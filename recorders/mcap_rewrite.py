@@ -18,6 +18,17 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 
+def is_complete(path: str | Path) -> bool:
+    """True when ``path`` is an MCAP file whose summary (index) reads, i.e. it was finished properly."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as f:
+            return make_reader(f).get_summary() is not None
+    except Exception:  # noqa: BLE001 - any failure to read the index means not complete
+        return False
+
+
 @dataclass
 class RewriteStats:
     messages: int = 0

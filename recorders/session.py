@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from recorders.mcap_rewrite import rewrite
+from recorders.mcap_rewrite import is_complete, rewrite
 from recorders.mcap_writer import META_OUTCOME, EpisodeInfo, EpisodeWriter, ImageFormat
 from recorders.sources import Control, ScriptedExpertSource, Source
 
@@ -76,7 +76,7 @@ class RecordingSession:
             env = gym.make(ENV_ID, skill=skill, obs_type="pixels_agent_pos", image_size=tuple(image_size))
         self.env = env
         self.kitchen = env.unwrapped.kitchen
-        self.truncated_files = [p for p in self.existing() if not _is_complete(p)]
+        self.truncated_files = [p for p in self.existing() if not is_complete(p)]
         for p in self.truncated_files:
             print(f"warning: {p} is truncated (recorder killed?): run `colada recover {p}`")
 
@@ -163,16 +163,6 @@ class RecordingSession:
 
     def close(self) -> None:
         self.env.close()
-
-
-def _is_complete(path: Path) -> bool:
-    from mcap.reader import make_reader
-
-    try:
-        with open(path, "rb") as f:
-            return make_reader(f).get_summary() is not None
-    except Exception:  # noqa: BLE001 - unreadable index means incomplete
-        return False
 
 
 def make_source(device: str, noise: float = 0.0, pause_probability: float = 0.0) -> Source:

@@ -14,7 +14,8 @@ import pytest
 from mcap_helpers import write_episode
 
 from pipeline.mcap_io import McapInputError, read_recording
-from pipeline.recover import is_complete, recover
+from pipeline.recover import recover
+from recorders.mcap_rewrite import is_complete
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,0 +1,138 @@
+"""Evaluation: rollouts of a learned skill in the kitchen, the policy's own actions only, with the
+success rate and its Wilson 95% interval (as `lerobot-eval` reports)."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from lerobot.envs.utils import preprocess_observation
+from tqdm import tqdm
+
+from sim.env import KitchenEnv
+from sim.skills import get_skill
+
+EVAL_SEED = 100_000  # evaluation scenes start here, far from the demonstration seeds
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95% for z = 1.96)."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+class PolicyController:
+    """A LeRobot policy with its processors, driving the kitchen one action at a time."""
+
+    def __init__(self, policy, preprocessor, postprocessor, skill: str | None = None):
+        self.policy, self.pre, self.post = policy, preprocessor, postprocessor
+        self.device = next(policy.parameters()).device
+        self.skill = skill
+        self.last_chunk: np.ndarray | None = None
+
+    def reset(self, skill: str | None = None) -> None:
+        """Start an episode; for ACT-LoRA, hot-swap to `skill`'s adapter."""
+        self.skill = skill or self.skill
+        if hasattr(self.policy, "set_skill") and self.skill is not None:
+            self.policy.set_skill(self.skill)
+        self.policy.reset()
+
+    @torch.no_grad()
+    def act(self, obs: dict[str, Any]) -> np.ndarray:
+        batch = preprocess_observation(obs)
+        batch["task"] = [get_skill(self.skill).description] if self.skill else [""]
+        batch = self.pre(batch)
+        action = self.policy.select_action(batch)
+        action = self.post(action)
+        return action.squeeze(0).cpu().numpy().astype(np.float32)
+
+
+@dataclass
+class EvalResult:
+    """Outcome of `episodes` rollouts of one skill."""
+
+    skill: str
+    successes: list[bool] = field(default_factory=list)
+    steps: list[int] = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def rate(self) -> float:
+        return float(np.mean(self.successes)) if self.successes else 0.0
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return wilson_interval(sum(self.successes), len(self.successes))
+
+    def summary(self) -> str:
+        lo, hi = self.interval
+        return (f"{self.skill}: {sum(self.successes)}/{len(self.successes)} = {self.rate:.0%} "
+                f"(Wilson 95% {lo:.0%}-{hi:.0%})")
+
+    def as_dict(self) -> dict[str, Any]:
+        lo, hi = self.interval
+        return {"episodes": len(self.successes), "successes": int(sum(self.successes)), "rate": self.rate,
+                "wilson95": [lo, hi], "seed": EVAL_SEED}
+
+
+def rollout(env: KitchenEnv, controller: PolicyController, skill: str, seed: int | None,
+            on_step: Callable[[dict, np.ndarray, dict], None] | None = None, reset: bool = True) -> tuple[bool, int]:
+    """One episode of `skill` driven by the policy: from a fresh seeded scene (`reset`) or from the
+    scene as it is (task episodes). Returns (success, steps)."""
+    if reset:
+        obs, _ = env.reset(seed=seed, options={"skill": skill})
+    else:
+        obs, _ = env.begin_skill(skill)
+    controller.reset(skill)
+    for step in range(1, env.skill.max_steps + 1):
+        action = controller.act(obs)
+        obs, _, terminated, truncated, info = env.step(action)
+        if on_step is not None:
+            on_step(obs, action, info)
+        if terminated:
+            return True, step
+        if truncated:
+            break
+    return False, env.skill.max_steps
+
+
+def evaluate(controller: PolicyController, skill: str, episodes: int = 20, seed: int = EVAL_SEED,
+             image_size: int = 96, progress: bool = True) -> EvalResult:
+    """`episodes` rollouts of `skill` from seeds `seed`, `seed + 1`, ..."""
+    get_skill(skill)
+    env = KitchenEnv(skill, image_size=image_size)
+    result = EvalResult(skill)
+    t0 = time.perf_counter()
+    bar = tqdm(range(episodes), desc=f"eval {skill}", unit="episode", disable=not progress)
+    for i in bar:
+        ok, steps = rollout(env, controller, skill, seed + i)
+        result.successes.append(ok)
+        result.steps.append(steps)
+        bar.set_postfix(success=f"{sum(result.successes)}/{len(result.successes)}")
+    env.close()
+    result.seconds = time.perf_counter() - t0
+    return result
+
+
+def evaluate_library_skill(skill: str, library: str | Path = "skills", episodes: int = 20,
+                           seed: int = EVAL_SEED, record: bool = True, device: str = "cpu") -> EvalResult:
+    """Evaluate `skill` with its adapter from the skill library and store the result in its metadata."""
+    from pipeline.skill_library import SkillLibrary
+
+    lib = SkillLibrary(library)
+    policy, pre, post = lib.load_policy([skill], device=device)
+    result = evaluate(PolicyController(policy, pre, post, skill), skill, episodes, seed)
+    if record:
+        lib.record_evaluation(skill, result.as_dict())
+    print(f"eval: {result.summary()} in {result.seconds:.0f} s")
+    return result
