@@ -9,7 +9,7 @@ export PYOPENGL_PLATFORM ?= egl
 PYTHON312 ?= $(shell for p in python3.12 $$(pyenv root 2>/dev/null)/versions/3.12*/bin/python3.12 $$HOME/.pyenv/versions/3.12*/bin/python3.12; do \
   $$p -c 'import sys; sys.exit(sys.version_info[:2] != (3, 12))' >/dev/null 2>&1 && { echo $$p; break; }; done)
 
-.PHONY: help install test demo bench-sim
+.PHONY: help install test demo bench-sim record convert recover push pull bench-data
 help:
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
 
@@ -28,3 +28,21 @@ demo: ## the main job: see README
 
 bench-sim: ## scripted-expert success per skill and sim speed
 	$(BIN)/colada bench-sim
+
+record: ## record demos: make record SKILL=apply_butter N=5 [DEVICE=scripted|keyboard|spacemouse|gamepad]
+	$(BIN)/colada record $(SKILL) -n $(or $(N),5) --device $(or $(DEVICE),scripted)
+
+convert: ## recordings/<skill>/*.mcap -> datasets/<skill>: make convert SKILL=apply_butter
+	HF_HUB_OFFLINE=1 $(BIN)/colada convert $(SKILL)
+
+recover: ## rewrite a truncated recording: make recover FILE=recordings/x/episode_000003.mcap
+	$(BIN)/colada recover $(FILE)
+
+push: ## push datasets/<skill> to the Hub: make push SKILL=apply_butter REPO=user/name
+	$(BIN)/colada push $(SKILL) $(REPO)
+
+pull: ## fetch a dataset from the Hub: make pull REPO=user/name [SKILL=apply_butter]
+	$(BIN)/colada pull $(REPO) $(SKILL)
+
+bench-data: ## recording overhead, MCAP MiB/min, conversion speed
+	HF_HUB_OFFLINE=1 $(BIN)/python -m pipeline.bench_data

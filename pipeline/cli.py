@@ -30,6 +30,42 @@ def _cmd_demo(args: argparse.Namespace) -> None:
     run_demo(DemoConfig(output=args.output, task=args.task, seed=args.seed))
 
 
+def _cmd_record(args: argparse.Namespace) -> None:
+    from recorders.session import record
+
+    size = args.image_size
+    record(args.skill, args.n, args.device, args.out, seed=args.seed, noise=args.noise,
+           pause_probability=args.pause_probability, image_size=(size, size), image_format=args.image_format,
+           max_steps=args.max_steps, operator=args.operator, notes=args.notes)
+
+
+def _cmd_convert(args: argparse.Namespace) -> None:
+    from pipeline.convert import ConvertConfig, convert
+
+    report = convert(args.skill, args.recordings or f"recordings/{args.skill}", ConvertConfig(
+        datasets_dir=args.datasets_dir, topic_map=args.topic_map, fps=args.fps, max_age_s=args.max_age,
+        video=not args.png, only_success=args.only_success, skip_invalid=args.skip_invalid, task=args.task))
+    print(report.summary())
+
+
+def _cmd_recover(args: argparse.Namespace) -> None:
+    from pipeline.recover import recover
+
+    print(recover(args.file, args.output))
+
+
+def _cmd_push(args: argparse.Namespace) -> None:
+    from pipeline.hub import push
+
+    print(push(args.skill, args.repo, args.datasets_dir, private=args.private, branch=args.branch))
+
+
+def _cmd_pull(args: argparse.Namespace) -> None:
+    from pipeline.hub import pull
+
+    print(pull(args.repo, args.skill, args.datasets_dir, revision=args.revision, overwrite=args.overwrite))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="colada", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -43,6 +79,45 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("bench-sim", _cmd_bench_sim, "scripted-expert success per skill and sim speed")
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--workers", type=int, default=2)
+    p = add("record", _cmd_record, "record demonstrations of a skill, one MCAP file per episode")
+    p.add_argument("skill")
+    p.add_argument("-n", type=int, default=5, help="episodes to keep")
+    p.add_argument("--device", default="scripted", help="scripted, keyboard, spacemouse or gamepad")
+    p.add_argument("--out", default=None, help="folder [recordings/<skill>]")
+    p.add_argument("--seed", type=int, default=None, help="first scene seed [the episode index]")
+    p.add_argument("--noise", type=float, default=0.0, help="scripted demonstrator's waypoint noise (m)")
+    p.add_argument("--pause-probability", type=float, default=0.0)
+    p.add_argument("--image-size", type=int, default=96)
+    p.add_argument("--image-format", default="raw", choices=["raw", "png", "jpeg"])
+    p.add_argument("--max-steps", type=int, default=None)
+    p.add_argument("--operator", default="")
+    p.add_argument("--notes", default="")
+    p = add("convert", _cmd_convert, "MCAP episodes -> the skill's LeRobot dataset in datasets/<skill>")
+    p.add_argument("skill")
+    p.add_argument("recordings", nargs="*", help="MCAP files or folders [recordings/<skill>]")
+    p.add_argument("--datasets-dir", default="datasets")
+    p.add_argument("--topic-map", default="colada", help="colada, ros2_arm or a YAML file")
+    p.add_argument("--fps", type=int, default=None)
+    p.add_argument("--max-age", type=float, default=None, help="oldest message a frame may take (s)")
+    p.add_argument("--png", action="store_true", help="PNG images instead of video")
+    p.add_argument("--only-success", action="store_true")
+    p.add_argument("--skip-invalid", action="store_true")
+    p.add_argument("--task", default=None)
+    p = add("recover", _cmd_recover, "rewrite a truncated MCAP recording into a valid, indexed one")
+    p.add_argument("file")
+    p.add_argument("-o", "--output", default=None)
+    p = add("push", _cmd_push, "push datasets/<skill> to the Hugging Face Hub")
+    p.add_argument("skill")
+    p.add_argument("repo")
+    p.add_argument("--private", action="store_true", default=None)
+    p.add_argument("--branch", default=None)
+    p.add_argument("--datasets-dir", default="datasets")
+    p = add("pull", _cmd_pull, "fetch a dataset from the Hugging Face Hub into datasets/")
+    p.add_argument("repo")
+    p.add_argument("skill", nargs="?")
+    p.add_argument("--revision", default=None)
+    p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--datasets-dir", default="datasets")
     p = add("demo", _cmd_demo, "the main job: see README")
     p.add_argument("--output", default="outputs/demo")
     p.add_argument("--task", default="lettuce_sandwich_with_butter")
@@ -54,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         args.func(args)
-    except (KeyError, ValueError, FileNotFoundError, FileExistsError) as error:
+    except (KeyError, ValueError, FileNotFoundError, FileExistsError, RuntimeError, ImportError) as error:
         message = error.args[0] if isinstance(error, KeyError) and error.args else error
         print(f"colada {args.command}: error: {message}", file=sys.stderr)
         return 2
