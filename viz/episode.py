@@ -1,0 +1,283 @@
+"""One episode in Rerun: the three cameras, joint states and actions as named time series, the 3D
+scene re-created from the recorded state, skill progress and the episode's metadata.
+
+Two sources give the same `EpisodeData`: a LeRobot dataset episode (``datasets/<skill>/``) and a raw
+MCAP recording (``recordings/<skill>/episode_*.mcap``).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+from tqdm.auto import tqdm
+
+from viz import rerun_compat as rc
+from viz.scene3d import SceneLogger
+
+ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
+STATE_COLOR, ACTION_COLOR, PREDICTED_COLOR = (31, 119, 180), (255, 127, 14), (44, 160, 44)
+
+
+class VizInputError(ValueError):
+    """Input the viewers cannot show; the message names the input and the problem."""
+
+
+@dataclass
+class Series:
+    """A vector time series: frame indices (T,), values (T, D), one name per column."""
+
+    frames: np.ndarray
+    values: np.ndarray
+    names: list[str]
+
+
+@dataclass
+class EpisodeData:
+    """What an episode view shows, whatever the source."""
+
+    title: str
+    fps: float
+    state: Series
+    action: Series | None = None
+    environment_state: Series | None = None
+    images: dict[str, tuple[np.ndarray, list[np.ndarray]]] = field(default_factory=dict)  # cam -> (frames, images)
+    metadata: dict[str, Any] = field(default_factory=dict)
+    model_xml: str | None = None
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.state.frames.max()) + 1 if len(self.state.frames) else 0
+
+
+@dataclass
+class LogOptions:
+    """How an episode is logged."""
+
+    jpeg_quality: int | None = 90
+    """Compress camera images to JPEG at this quality (None: raw pixels, bigger files)."""
+    scene: bool = True
+    """Draw the 3D scene (arm and objects from the MuJoCo model)."""
+
+
+# -- logging ---------------------------------------------------------------------------------------------
+def log_series(rec: rr.RecordingStream, entity: str, series: Series, fps: float, color, offset_s: float = 0.0,
+               points: bool = False) -> None:
+    """One scalar entity per named column, with the name as its series label."""
+    idx = rc.frame_indexes(series.frames, fps, offset_s)
+    for j, name in enumerate(series.names):
+        path = f"{entity}/{name}"
+        (rc.series_points if points else rc.series_style)(rec, path, name, color)
+        rc.send_scalars(rec, path, idx, series.values[:, j])
+
+
+def log_image(rec: rr.RecordingStream, entity: str, image: np.ndarray, jpeg_quality: int | None) -> None:
+    img = rr.Image(np.ascontiguousarray(image))
+    rec.log(entity, img.compress(jpeg_quality=jpeg_quality) if jpeg_quality else img)
+
+
+def metadata_markdown(title: str, metadata: dict[str, Any]) -> str:
+    rows = "\n".join(f"| {k} | {json.dumps(v) if isinstance(v, (list, dict)) else v} |" for k, v in metadata.items())
+    return f"# {title}\n\n| field | value |\n|---|---|\n{rows}\n"
+
+
+def scene_for(model_xml: str | None) -> SceneLogger:
+    """The 3D scene of `model_xml`, or of the current kitchen when the source carries no model."""
+    if model_xml is None:
+        from sim.kitchen import Kitchen
+
+        return SceneLogger(Kitchen().model)
+    return SceneLogger(mujoco.MjModel.from_xml_string(model_xml))
+
+
+def log_episode(rec: rr.RecordingStream, root: str, ep: EpisodeData, options: LogOptions = LogOptions(),
+                offset_s: float = 0.0) -> None:
+    """Log `ep` under `root` (e.g. "episode", "demo"); `offset_s` shifts its `time` timeline."""
+    rec.log(f"{root}/metadata", rr.TextDocument(metadata_markdown(ep.title, ep.metadata), media_type="text/markdown"),
+            static=True)
+    log_series(rec, f"{root}/joints/state", ep.state, ep.fps, STATE_COLOR, offset_s)
+    if ep.action is not None:
+        log_series(rec, f"{root}/joints/action", ep.action, ep.fps, ACTION_COLOR, offset_s)
+    env = ep.environment_state
+    if env is not None:
+        progress = [j for j, n in enumerate(env.names) if "." not in n]
+        if progress:
+            log_series(rec, f"{root}/progress", Series(env.frames, env.values[:, progress],
+                                                       [env.names[j] for j in progress]), ep.fps, None, offset_s)
+    if options.scene:
+        scene = scene_for(ep.model_xml)
+        scene.log_static(rec, f"{root}/scene")
+        env_vals = _align(env, ep.state.frames) if env is not None else None
+        trans, quats = scene.replay(ep.state.names, ep.state.values, env.names if env else None, env_vals)
+        scene.send_poses(rec, f"{root}/scene", rc.frame_indexes(ep.state.frames, ep.fps, offset_s), trans, quats)
+        tcp = scene.tcp_path(ep.state.values[:, : len(ARM_JOINTS)], ARM_JOINTS) if scene._tcp >= 0 else None
+        if tcp is not None:
+            rec.log(f"{root}/scene/tcp_path", rr.LineStrips3D([tcp], colors=[STATE_COLOR], radii=0.002), static=True)
+    total = sum(len(imgs) for _, imgs in ep.images.values())
+    with tqdm(total=total, desc=f"log {root} cameras", unit="img", leave=False, disable=total < 200) as bar:
+        for cam, (frames, imgs) in ep.images.items():
+            for f, img in zip(frames, imgs):
+                rc.set_frame(rec, int(f), ep.fps, offset_s)
+                log_image(rec, f"{root}/cameras/{cam}", img, options.jpeg_quality)
+                bar.update()
+
+
+def _align(series: Series, frames: np.ndarray) -> np.ndarray:
+    """`series` values at `frames` (the latest sample at or before each frame)."""
+    pos = np.searchsorted(series.frames, frames, side="right") - 1
+    return series.values[np.clip(pos, 0, len(series.frames) - 1)]
+
+
+def episode_column(root: str, cameras: Sequence[str], extra: Sequence[rrb.View] = (), name: str | None = None) -> rrb.Vertical:
+    """Blueprint column of one episode: cameras, 3D scene, joint plots, progress and metadata."""
+    cams = rrb.Horizontal(*[rrb.Spatial2DView(origin=f"{root}/cameras/{c}", name=c) for c in cameras])
+    plots = rrb.Horizontal(
+        rrb.TimeSeriesView(origin=f"{root}/joints/state", name="joint states"),
+        rrb.TimeSeriesView(origin=f"{root}/joints", contents=[f"{root}/joints/action/**", f"{root}/joints/predicted/**"],
+                           name="actions"),
+    )
+    bottom = rrb.Horizontal(rrb.TimeSeriesView(origin=f"{root}/progress", name="progress"), *extra,
+                            rrb.TextDocumentView(origin=f"{root}/metadata", name="metadata"))
+    return rrb.Vertical(cams, rrb.Spatial3DView(origin=f"{root}/scene", name=f"{name or root}: 3D scene"), plots,
+                        bottom, row_shares=[2, 3, 2, 2])
+
+
+def episode_blueprint(root: str, cameras: Sequence[str]) -> rrb.Blueprint:
+    return rrb.Blueprint(episode_column(root, cameras), collapse_panels=True)
+
+
+# -- sources ---------------------------------------------------------------------------------------------
+def load_dataset_episode(skill: str, episode: int, datasets_dir: str | Path = "datasets") -> EpisodeData:
+    """Episode `episode` of the LeRobot dataset `datasets_dir/skill`."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+
+    root = Path(datasets_dir) / skill
+    if not (root / "meta" / "info.json").is_file():
+        parent = Path(datasets_dir)
+        have = sorted(p.name for p in parent.iterdir() if (p / "meta" / "info.json").is_file()) if parent.is_dir() else []
+        raise VizInputError(f"no dataset for skill {skill!r}: {root} is not a LeRobot dataset; "
+                            f"datasets in {parent}: {', '.join(have) or 'none'} (convert recordings first)")
+    meta = LeRobotDatasetMetadata(f"local/{skill}", root=root)
+    if not 0 <= episode < meta.total_episodes:
+        raise VizInputError(f"dataset {root} has no episode {episode}: it has {meta.total_episodes} "
+                            f"episode(s), indices 0..{meta.total_episodes - 1}")
+    ds = LeRobotDataset(f"local/{skill}", root=root, episodes=[episode])
+    feats = meta.features
+    cams = [k for k in feats if k.startswith("observation.images.")]
+    columns: dict[str, list] = {k: [] for k in ("frame_index", "observation.state", "action",
+                                                 "observation.environment_state", *cams) if k in feats}
+    for i in tqdm(range(len(ds)), desc=f"read {skill} episode {episode}", unit="frame", leave=False):
+        item = ds[i]
+        for k in columns:
+            v = item[k].numpy()
+            if k in cams:
+                v = (np.clip(v.transpose(1, 2, 0), 0, 1) * 255).round().astype(np.uint8)
+            columns[k].append(v)
+    frames = np.asarray(columns.pop("frame_index"), dtype=np.int64).reshape(-1)
+
+    def series(key: str) -> Series | None:
+        if key not in columns:
+            return None
+        return Series(frames, np.stack(columns[key]).astype(np.float64), list(feats[key]["names"]))
+
+    info = _colada_episode_info(root, episode)
+    ep_meta = meta.episodes[episode]
+    tasks = ep_meta.get("tasks")
+    metadata = {"source": f"LeRobot dataset {root}", "skill": skill, "episode_index": episode,
+                "frames": len(frames), "fps": meta.fps, "robot_type": meta.robot_type,
+                "task": tasks[0] if isinstance(tasks, list) and tasks else tasks, **info}
+    return EpisodeData(
+        title=f"{skill} episode {episode} (dataset)", fps=meta.fps, state=series("observation.state"),
+        action=series("action"), environment_state=series("observation.environment_state"),
+        images={k.removeprefix("observation.images."): (frames, columns[k]) for k in cams}, metadata=metadata,
+    )
+
+
+def _colada_episode_info(root: Path, episode: int) -> dict[str, Any]:
+    """The converter's per-episode record (source MCAP, seed, device, success), when there is one."""
+    from pipeline.convert import EPISODES_FILE, read_episode_log
+
+    if not (root / EPISODES_FILE).exists():
+        return {}
+    for rec in read_episode_log(root):
+        if rec.get("episode_index") == episode:
+            return {k: v for k, v in rec.items() if k not in ("episode_index", "task", "frames")}
+    return {}
+
+
+def load_mcap_episode(path: str | Path) -> EpisodeData:
+    """A colada MCAP recording (or any MCAP with joint-state and image topics)."""
+    from pipeline.mcap_io import (IMAGE_SCHEMAS, JOINT_STATE_SCHEMAS, McapInputError, image_array, joint_vector,
+                                  json_vector, read_recording)
+    from recorders.mcap_writer import META_EPISODE, META_OUTCOME, TOPIC_ACTION, TOPIC_ENV_STATE
+
+    try:
+        rec = read_recording(path)
+    except McapInputError as e:
+        raise VizInputError(str(e)) from e
+    info, outcome = rec.metadata.get(META_EPISODE, {}), rec.metadata.get(META_OUTCOME, {})
+    joints = [t for t, d in rec.topics.items() if d.schema_name in JOINT_STATE_SCHEMAS and len(d.times)]
+    if not joints:
+        raise VizInputError(f"{path}: no joint-state topic ({', '.join(JOINT_STATE_SCHEMAS)}) with messages; "
+                            f"topics: {', '.join(rec.all_topics) or 'none'}")
+    fps = float(info.get("fps") or 0) or _rate(rec.topics[joints[0]].times)
+    t0 = min(int(d.times[0]) for d in rec.topics.values() if len(d.times))
+
+    def frames_of(times: np.ndarray) -> np.ndarray:
+        return np.round((times - t0) * fps / 1e9).astype(np.int64)
+
+    js = rec.topics[joints[0]]
+    decoded = [joint_vector(js.decode(i), js.schema_name, "position", None) for i in range(len(js.times))]
+    state = Series(frames_of(js.times), np.stack([v for _, v in decoded]).astype(np.float64), decoded[0][0])
+    action = env = None
+    if TOPIC_ACTION in rec.topics and len(rec.topics[TOPIC_ACTION].times):
+        td = rec.topics[TOPIC_ACTION]
+        msgs = [td.decode(i) for i in range(len(td.times))]
+        action = Series(frames_of(td.times), np.stack([json_vector(m, "position") for m in msgs]).astype(np.float64),
+                        list(msgs[0].get("names") or [f"action_{j}" for j in range(len(msgs[0]["position"]))]))
+    if TOPIC_ENV_STATE in rec.topics and len(rec.topics[TOPIC_ENV_STATE].times):
+        td = rec.topics[TOPIC_ENV_STATE]
+        values = np.stack([json_vector(td.decode(i), "values") for i in range(len(td.times))]).astype(np.float64)
+        env = Series(frames_of(td.times), values, _env_names(values.shape[1]))
+    images = {}
+    for topic, td in rec.topics.items():
+        if td.schema_name in IMAGE_SCHEMAS and len(td.times):
+            images[topic.rstrip("/").split("/")[-1]] = (
+                frames_of(td.times), [image_array(td.decode(i), td.schema_name) for i in range(len(td.times))])
+    xml = rec.attachments.get("scene.xml")
+    metadata = {"source": f"MCAP {Path(path)}", **info, **{f"outcome.{k}": v for k, v in outcome.items()},
+                "topics": rec.all_topics}
+    return EpisodeData(title=f"{info.get('skill', Path(path).stem)} {Path(path).name} (MCAP)", fps=fps, state=state,
+                       action=action, environment_state=env, images=images, metadata=metadata,
+                       model_xml=_usable_model(xml))
+
+
+def _rate(times: np.ndarray) -> float:
+    if len(times) < 2:
+        raise VizInputError("cannot tell the frame rate: no fps in the episode metadata and fewer than two messages")
+    return float(round(1e9 / np.median(np.diff(times))))
+
+
+def _env_names(n: int) -> list[str]:
+    from sim.kitchen import Kitchen
+
+    names = Kitchen.environment_state_names()
+    return names if len(names) == n else [f"env_{j}" for j in range(n)]
+
+
+def _usable_model(xml: bytes | None) -> str | None:
+    """The recording's attached MuJoCo scene if it compiles to something with bodies (else: the kitchen)."""
+    if not xml:
+        return None
+    try:
+        model = mujoco.MjModel.from_xml_string(xml.decode())
+    except (ValueError, UnicodeDecodeError):
+        return None
+    return xml.decode() if model.nbody > 1 else None

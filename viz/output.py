@@ -1,0 +1,50 @@
+"""Where a view goes: headless by default (an .rrd file and the command that opens it); a native viewer
+only when asked and when a display exists; the web viewer on loopback (127.0.0.1) on request."""
+
+from __future__ import annotations
+
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+import rerun as rr
+import rerun.blueprint as rrb
+
+from viz import rerun_compat as rc
+
+
+@dataclass
+class ViewerConfig:
+    """Output of a view."""
+
+    save: str | None = None
+    """The .rrd to write (default: outputs/viz/<name>.rrd)."""
+    spawn: bool = False
+    """Also open the native Rerun viewer (needs a display)."""
+    serve: bool = False
+    """Also serve the web viewer at http://127.0.0.1:<web_port> until interrupted."""
+    web_port: int = 9090
+    grpc_port: int = 9876
+
+
+def finish(rec: rr.RecordingStream, blueprint: rrb.Blueprint, name: str, cfg: ViewerConfig) -> Path:
+    """Write the .rrd, print how to open it, then spawn or serve if asked. Returns the .rrd path."""
+    path = Path(cfg.save) if cfg.save else Path("outputs/viz") / f"{name}.rrd"
+    if path.suffix != ".rrd":
+        raise ValueError(f"--save {path}: the file must end in .rrd")
+    rc.save_rrd(rec, path, blueprint)
+    print(f"viz: wrote {path} ({path.stat().st_size / 1e6:.1f} MB); open it with: {rc.open_command(path)}")
+    if cfg.spawn:
+        rc.spawn_viewer(path)
+    if cfg.serve:
+        proc = rc.serve(path, cfg.web_port, cfg.grpc_port)
+        print(f"viz: web viewer on http://127.0.0.1:{cfg.web_port} (loopback only); Ctrl-C stops it")
+        try:
+            proc.wait()
+        except KeyboardInterrupt:
+            proc.terminate()
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    return path

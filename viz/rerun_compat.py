@@ -1,0 +1,197 @@
+"""Every rerun-sdk call that changes between versions, in one place (lerobot pins rerun-sdk < 0.34;
+this is written against 0.33.x).
+
+What moves between versions: the time API (``set_time`` since 0.23), columnar logging
+(``send_columns`` + ``Archetype.columns``), how an .rrd is read back (``rerun.experimental.RrdReader``
+in 0.33, ``rr.dataframe`` up to 0.27, ``rerun.chunk`` from 0.34) and how the viewer binary is started.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+SUPPORTED = ((0, 33), (0, 34))  # [min, max) of the rerun-sdk versions this module was written for
+
+
+def check_version() -> None:
+    """Fail early with a clear message under a rerun-sdk this module does not know."""
+    version = tuple(int(p) for p in rr.__version__.split(".")[:2])
+    if not SUPPORTED[0] <= version < SUPPORTED[1]:
+        raise RuntimeError(f"viz was written for rerun-sdk {SUPPORTED[0]} <= version < {SUPPORTED[1]}, "
+                           f"found {rr.__version__}; update viz/rerun_compat.py")
+
+
+def new_recording(app_id: str) -> rr.RecordingStream:
+    """A recording stream that buffers in memory until saved (nothing is sent anywhere)."""
+    check_version()
+    return rr.RecordingStream(app_id)
+
+
+def set_frame(rec: rr.RecordingStream, frame: int, fps: float, offset_s: float = 0.0) -> None:
+    """Put the next logs at `frame` on the `frame_index` timeline and at its time on the `time` timeline."""
+    rec.set_time("frame_index", sequence=frame)
+    rec.set_time("time", duration=offset_s + frame / fps)
+
+
+def set_clock(rec: rr.RecordingStream, timeline: str, seconds: float) -> None:
+    rec.set_time(timeline, duration=seconds)
+
+
+def set_sequence(rec: rr.RecordingStream, timeline: str, value: int) -> None:
+    rec.set_time(timeline, sequence=value)
+
+
+def frame_indexes(frames: np.ndarray, fps: float, offset_s: float = 0.0) -> list:
+    """Index columns of `frames` for `send_columns`: frame_index and time, as `set_frame` sets them."""
+    frames = np.asarray(frames, dtype=np.int64)
+    return [rr.TimeColumn("frame_index", sequence=frames),
+            rr.TimeColumn("time", duration=offset_s + frames / fps)]
+
+
+def send_scalars(rec: rr.RecordingStream, entity: str, indexes: list, values: np.ndarray) -> None:
+    """One scalar per index row (columnar: one call for a whole episode)."""
+    rec.send_columns(entity, indexes=indexes, columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64)))
+
+
+def send_poses(rec: rr.RecordingStream, entity: str, indexes: list, translations: np.ndarray,
+               quats_xyzw: np.ndarray) -> None:
+    """One rigid pose per index row."""
+    rec.send_columns(entity, indexes=indexes,
+                     columns=rr.Transform3D.columns(translation=translations, quaternion=quats_xyzw))
+
+
+def series_style(rec: rr.RecordingStream, entity: str, name: str, color: Sequence[int] | None = None,
+                 dashed: bool = False) -> None:
+    """Static name (and colour) of a time series line."""
+    kwargs = {"names": [name]}
+    if color is not None:
+        kwargs["colors"] = [list(color)]
+    if dashed:
+        kwargs["widths"] = [1.0]
+    rec.log(entity, rr.SeriesLines(**kwargs), static=True)
+
+
+def series_points(rec: rr.RecordingStream, entity: str, name: str, color: Sequence[int]) -> None:
+    rec.log(entity, rr.SeriesPoints(names=[name], colors=[list(color)], marker_sizes=[2.0]), static=True)
+
+
+def save_rrd(rec: rr.RecordingStream, path: str | Path, blueprint: rrb.Blueprint | None) -> Path:
+    """Write everything logged so far (and the blueprint) to `path`, atomically (temp file + rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    os.close(fd)
+    try:
+        rec.save(tmp, default_blueprint=blueprint)
+        rec.flush()
+        rec.disconnect()
+        Path(tmp).replace(path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    return path
+
+
+# -- reading back ------------------------------------------------------------------------------------------
+@dataclass
+class EntitySummary:
+    """What one entity holds in an .rrd: its columns, rows per timeline (-1 key: static rows)."""
+
+    columns: set[str] = field(default_factory=set)
+    rows: dict[str, int] = field(default_factory=dict)  # timeline -> rows; "static" for static rows
+
+
+@dataclass
+class RrdSummary:
+    entities: dict[str, EntitySummary]
+    timelines: set[str]
+
+    def under(self, prefix: str) -> dict[str, EntitySummary]:
+        """Entities at or below `prefix`."""
+        prefix = prefix.rstrip("/")
+        return {p: e for p, e in self.entities.items() if p == prefix or p.startswith(prefix + "/")}
+
+    def rows(self, entity: str, timeline: str = "frame_index") -> int:
+        return self.entities[entity].rows.get(timeline, 0)
+
+
+def _summarise(chunks) -> RrdSummary:
+    entities: dict[str, EntitySummary] = {}
+    timelines: set[str] = set()
+    for chunk in chunks:
+        batch = chunk.to_record_batch()
+        path = str(chunk.entity_path)
+        ent = entities.setdefault(path, EntitySummary())
+        names = list(batch.schema.names)
+        index = [n for n in names if _is_index(batch.schema.field(n))]
+        data = [n for n in names if n not in index and not n.startswith("rerun.") and n != "RowId"]
+        ent.columns.update(data)
+        if not index:
+            ent.rows["static"] = ent.rows.get("static", 0) + batch.num_rows
+        for name in index:
+            timelines.add(name)
+            ent.rows[name] = ent.rows.get(name, 0) + batch.num_rows
+    return RrdSummary(entities, timelines)
+
+
+def _is_index(f) -> bool:
+    meta = {k.decode(): v.decode() for k, v in (f.metadata or {}).items()}
+    return meta.get("rerun:kind") == "index" and f.name not in ("rerun.controls.RowId", "RowId")
+
+
+def read_rrd(path: str | Path) -> RrdSummary:
+    """Entities, timelines and row counts of an .rrd, read with the installed rerun's own reader."""
+    from rerun.experimental import RrdReader
+
+    return _summarise(RrdReader(str(path)).store().stream().to_chunks())
+
+
+def read_mcap(path: str | Path) -> RrdSummary:
+    """The same summary for an MCAP file read by Rerun's own MCAP reader."""
+    from rerun.experimental import McapReader
+
+    return _summarise(McapReader(str(path), timeline_type="duration").stream().to_chunks())
+
+
+# -- viewers -----------------------------------------------------------------------------------------------
+def rerun_binary() -> str:
+    """The `rerun` viewer executable shipped with the rerun-sdk wheel."""
+    exe = Path(sys.executable).with_name("rerun")
+    return str(exe) if exe.exists() else (shutil.which("rerun") or "rerun")
+
+
+def open_command(path: str | Path) -> str:
+    return f"{rerun_binary()} {path}"
+
+
+def serve_command(path: str | Path, web_port: int, grpc_port: int) -> list[str]:
+    """The web viewer and its data server on loopback only (127.0.0.1), serving `path`."""
+    return [rerun_binary(), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port),
+            "--port", str(grpc_port), str(path)]
+
+
+def has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def spawn_viewer(path: str | Path) -> subprocess.Popen:
+    """Open the native viewer on `path`; refuses when there is no display (headless machine)."""
+    if not has_display():
+        raise RuntimeError(f"no display (DISPLAY/WAYLAND_DISPLAY unset): not opening a viewer. "
+                           f"Open the file elsewhere with `rerun {path}` or use --serve")
+    return subprocess.Popen([rerun_binary(), str(path)])
+
+
+def serve(path: str | Path, web_port: int = 9090, grpc_port: int = 9876) -> subprocess.Popen:
+    """Serve `path` in the web viewer at http://127.0.0.1:<web_port> (the caller stops the process)."""
+    return subprocess.Popen(serve_command(path, web_port, grpc_port))
