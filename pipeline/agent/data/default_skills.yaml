@@ -30,7 +30,7 @@ skills:
     aliases: [slice the cheese block]
   push_plate:
     description: slide the plate into the serving area
-    aliases: [push the plate to the serving area]
+    aliases: [move the plate over to where it is served]
   press_sandwich:
     description: press the closed sandwich down with the spatula
     aliases: [flatten the sandwich with the spatula]
