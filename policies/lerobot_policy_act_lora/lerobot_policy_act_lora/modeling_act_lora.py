@@ -17,6 +17,7 @@ from typing import Any
 import torch
 from peft import LoraConfig
 from peft.functional import get_peft_model_state_dict, inject_adapter_in_model, set_peft_model_state_dict
+from peft.tuners.lora.layer import Linear as PeftLoraLinear
 from peft.tuners.lora.layer import MultiheadAttention as PeftLoraMultiheadAttention
 from peft.tuners.tuners_utils import BaseTunerLayer
 from torch import Tensor, nn
@@ -27,6 +28,28 @@ from lerobot.policies.act.modeling_act import ACTPolicy
 from .configuration_act_lora import ActLoraConfig, skill_slug, validate_skill_name
 
 TASK = "task"
+
+
+class _InferenceWeightCache:
+    """The active adapter's merged weights W + dW, reused while no tensor involved has changed.
+
+    Inference (no autograd) then costs what a merged model costs, yet the base itself is never written.
+    Keyed by adapter name and the tensors' in-place version counters, so any update invalidates it;
+    holds one adapter per layer (the active one) to bound memory.
+    """
+
+    def __init__(self):
+        self.key = None
+        self.weights: tuple[Tensor, ...] = ()
+
+    def get(self, key, compute):
+        if key != self.key:
+            self.weights, self.key = compute(), key
+        return self.weights
+
+
+def _versions(*tensors: Tensor) -> tuple:
+    return tuple((id(t), t._version) for t in tensors)
 
 
 class FunctionalLoraMultiheadAttention(PeftLoraMultiheadAttention):
@@ -50,14 +73,50 @@ class FunctionalLoraMultiheadAttention(PeftLoraMultiheadAttention):
             return self.base_layer(query, *args, **kwargs)
         mha = self.get_base_layer()
         out_proj = mha.out_proj  # peft lora.Linear around the original output projection
-        w_in = mha.in_proj_weight
-        w_out = out_proj.get_base_layer().weight
-        for a in active:
-            w_in = w_in + self.get_delta_weight(a)
-            w_out = w_out + out_proj.get_delta_weight(a)
+
+        def adapted() -> tuple[Tensor, Tensor]:
+            w_in, w_out = mha.in_proj_weight, out_proj.get_base_layer().weight
+            for a in active:
+                w_in = w_in + self.get_delta_weight(a)
+                w_out = w_out + out_proj.get_delta_weight(a)
+            return w_in, w_out
+
+        if torch.is_grad_enabled():
+            w_in, w_out = adapted()
+        else:
+            tensors = [mha.in_proj_weight, out_proj.get_base_layer().weight]
+            for a in active:
+                tensors += [self.lora_A[a].weight, self.lora_B[a].weight,
+                            out_proj.lora_A[a].weight, out_proj.lora_B[a].weight]
+            cache = self.__dict__.setdefault("_inference_cache", _InferenceWeightCache())
+            w_in, w_out = cache.get((tuple(active), _versions(*tensors)), adapted)
         return functional_call(
             mha, {"in_proj_weight": w_in, "out_proj.base_layer.weight": w_out}, (query, *args), kwargs
         )
+
+
+class FunctionalLoraLinear(PeftLoraLinear):
+    """peft's LoRA Linear; at inference it runs one matmul with the cached merged weight W + dW.
+
+    Training keeps peft's forward (base(x) + B(A(x)) * scale). The base weight is never written.
+    """
+
+    def forward(self, x: Tensor, *args: Any, **kwargs: Any) -> Tensor:
+        active = [a for a in self.active_adapters if a in self.lora_A]
+        if torch.is_grad_enabled() or self.disable_adapters or self.merged or not active or args or kwargs:
+            return super().forward(x, *args, **kwargs)
+        base = self.get_base_layer()
+        tensors = [base.weight] + [w for a in active for w in (self.lora_A[a].weight, self.lora_B[a].weight)]
+
+        def adapted() -> tuple[Tensor]:
+            w = base.weight
+            for a in active:
+                w = w + self.get_delta_weight(a)
+            return (w,)
+
+        cache = self.__dict__.setdefault("_inference_cache", _InferenceWeightCache())
+        (w,) = cache.get((tuple(active), _versions(*tensors)), adapted)
+        return nn.functional.linear(x, w, base.bias)
 
 
 def make_lora_config(config: ActLoraConfig) -> LoraConfig:
@@ -69,7 +128,9 @@ def make_lora_config(config: ActLoraConfig) -> LoraConfig:
         target_modules=config.lora_target_modules(),
         bias="none",
     )
-    lora._register_custom_module({nn.MultiheadAttention: FunctionalLoraMultiheadAttention})
+    lora._register_custom_module(
+        {nn.MultiheadAttention: FunctionalLoraMultiheadAttention, nn.Linear: FunctionalLoraLinear}
+    )
     return lora
 
 
