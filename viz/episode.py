@@ -145,7 +145,7 @@ def episode_column(root: str, cameras: Sequence[str], extra: Sequence[rrb.View] 
     )
     bottom = rrb.Horizontal(rrb.TimeSeriesView(origin=f"{root}/progress", name="progress"), *extra,
                             rrb.TextDocumentView(origin=f"{root}/metadata", name="metadata"))
-    return rrb.Vertical(cams, rrb.Spatial3DView(origin=f"{root}/scene", name=f"{name or root}: 3D scene"), plots,
+    return rrb.Vertical(cams, rc.scene_view(f"{root}/scene", f"{name or root}: 3D scene"), plots,
                         bottom, row_shares=[2, 3, 2, 2])
 
 

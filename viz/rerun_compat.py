@@ -102,6 +102,12 @@ def save_rrd(rec: rr.RecordingStream, path: str | Path, blueprint: rrb.Blueprint
     return path
 
 
+def scene_view(origin: str, name: str, eye=(1.35, -0.95, 0.95), target=(0.35, 0.05, 0.1)) -> rrb.Spatial3DView:
+    """A 3D view looking at the kitchen table from the front right, z up."""
+    return rrb.Spatial3DView(origin=origin, name=name, background=[40, 40, 48],
+                             eye_controls=rrb.EyeControls3D(position=eye, look_target=target, eye_up=(0, 0, 1)))
+
+
 # -- reading back ------------------------------------------------------------------------------------------
 @dataclass
 class EntitySummary:
@@ -154,13 +160,6 @@ def read_rrd(path: str | Path) -> RrdSummary:
     from rerun.experimental import RrdReader
 
     return _summarise(RrdReader(str(path)).store().stream().to_chunks())
-
-
-def read_mcap(path: str | Path) -> RrdSummary:
-    """The same summary for an MCAP file read by Rerun's own MCAP reader."""
-    from rerun.experimental import McapReader
-
-    return _summarise(McapReader(str(path), timeline_type="duration").stream().to_chunks())
 
 
 # -- viewers -----------------------------------------------------------------------------------------------

@@ -55,6 +55,7 @@ class SceneLogger:
         """Log every visible geom (in its body frame) and the poses of bodies that never move.
         Returns the number of geoms drawn."""
         m = self.model
+        rec.log(root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         groups: dict[tuple[int, int], list[int]] = defaultdict(list)
         keep = set(self.bodies) | {0}
         for g in range(m.ngeom):
