@@ -71,6 +71,28 @@ def open_skill_dataset(root: Path, chunk_size: int | None = None) -> LeRobotData
     return LeRobotDataset(f"local/{root.name}", root=root, delta_timestamps=delta)
 
 
+def frame_tensors(ds: LeRobotDataset, keys: list[str], chunk_size: int) -> dict[str, torch.Tensor]:
+    """Every frame's non-image features and its action chunk, padded past the episode's end as LeRobot's
+    `delta_timestamps` pad them, read from the parquet columns: no video is decoded. For policies that
+    use no camera, this replaces the DataLoader (LeRobotDataset always decodes every camera)."""
+    hf = ds.hf_dataset.with_format("numpy")
+    episode = torch.from_numpy(np.asarray(hf["episode_index"]))
+    n = len(episode)
+    ends = torch.nonzero(torch.diff(episode, append=episode[-1:] + 1)).flatten()
+    last = ends.repeat_interleave(torch.diff(ends, prepend=torch.tensor([-1])))
+    index = torch.arange(n)[:, None] + torch.arange(chunk_size)[None]
+    pad = index > last[:, None]
+    index = torch.minimum(index, last[:, None])
+    out = {k: torch.from_numpy(np.stack(hf[k])).float() for k in keys}
+    out["action"] = torch.from_numpy(np.stack(hf["action"])).float()[index]
+    out["action_is_pad"] = pad
+    return out
+
+
+def uses_cameras(config: ACTConfig) -> bool:
+    return bool(config.image_features)
+
+
 def dataset_task(ds: LeRobotDataset) -> str:
     return str(ds.meta.tasks.index[0])
 
@@ -90,7 +112,10 @@ def check_features(meta: LeRobotDatasetMetadata, config: ACTConfig, root: Path) 
     problems = [f"{k}: missing" for k in want if k not in got]
     problems += [f"{k}: shape {tuple(got[k].shape)} != base {tuple(want[k].shape)}"
                  for k in want if k in got and tuple(got[k].shape) != tuple(want[k].shape)]
-    problems += [f"{k}: not in the base" for k in got if k not in want]
+    # Extra features of a kind the base reads (another camera) do not fit; others (cameras for a
+    # policy that reads no camera) are simply not used.
+    used = {f.type for f in want.values()}
+    problems += [f"{k}: not in the base" for k in got if k not in want and got[k].type in used]
     if problems:
         raise DatasetError(f"Dataset {root} does not match the base's features: {'; '.join(problems)}.")
 
@@ -164,6 +189,9 @@ class PretrainConfig:
         steps: Optimiser steps (each on one skill's batch, skills drawn in proportion to their frames).
         batch_size: Samples per step (16-32 on the CPU box).
         num_workers: DataLoader worker processes per skill (0 = decode in the main process).
+        observation_keys: Observation features the policy reads (None: all the datasets have). E.g.
+            ("observation.state", "observation.environment_state") makes a policy that reads no camera; it
+            trains from in-memory tensors without decoding any video.
         seed: Seed for init and sampling.
         device: "cpu" or "cuda".
     """
@@ -176,14 +204,21 @@ class PretrainConfig:
     steps: int = 5000
     batch_size: int = 16
     num_workers: int = 0
+    observation_keys: tuple[str, ...] | None = None
     seed: int = 0
     device: str = "cpu"
 
 
-def make_policy_config(meta: LeRobotDatasetMetadata, policy_type: str, overrides: dict, device: str) -> ACTConfig:
+def make_policy_config(meta: LeRobotDatasetMetadata, policy_type: str, overrides: dict, device: str,
+                       observation_keys: tuple[str, ...] | None = None) -> ACTConfig:
     if policy_type not in POLICY_TYPES:
         raise ValueError(f"policy_type must be one of {POLICY_TYPES}, got {policy_type!r}.")
     inputs, outputs = split_features(meta)
+    if observation_keys is not None:
+        unknown = sorted(set(observation_keys) - set(inputs))
+        if unknown:
+            raise DatasetError(f"observation_keys {unknown} are not features of the dataset ({sorted(inputs)}).")
+        inputs = {k: f for k, f in inputs.items() if k in observation_keys}
     cls = ActLoraConfig if policy_type == "act_lora" else ACTConfig
     kwargs = {"pretrained_backbone_weights": None, **overrides} if cls is ACTConfig else dict(overrides)
     return cls(input_features=inputs, output_features=outputs, device=device, **kwargs)
@@ -197,7 +232,7 @@ def pretrain(cfg: PretrainConfig) -> TrainResult:
     roots = [Path(r) for r in cfg.dataset_roots]
     skills = [validate_skill_name(r.name) for r in roots]
     probe = open_skill_dataset(roots[0])
-    config = make_policy_config(probe.meta, cfg.policy_type, cfg.policy, cfg.device)
+    config = make_policy_config(probe.meta, cfg.policy_type, cfg.policy, cfg.device, cfg.observation_keys)
     datasets = [open_skill_dataset(r, config.chunk_size) for r in roots]
     for ds, root in zip(datasets, roots):
         check_features(ds.meta, config, root)
@@ -209,12 +244,22 @@ def pretrain(cfg: PretrainConfig) -> TrainResult:
         policy = ACTPolicy(config)
     policy.to(cfg.device)
     pre, post = make_pre_post_processors(config, dataset_stats=stats)
-    loaders = [_loader(ds, cfg.batch_size, cfg.num_workers, cfg.seed + i) for i, ds in enumerate(datasets)]
     weights = np.array([len(ds) for ds in datasets], dtype=float)
     rng = np.random.default_rng(cfg.seed)
+    if uses_cameras(config):
+        loaders = [_loader(ds, cfg.batch_size, cfg.num_workers, cfg.seed + i) for i, ds in enumerate(datasets)]
 
-    def next_batch(_step: int) -> dict:
-        return pre(next(loaders[rng.choice(len(loaders), p=weights / weights.sum())]))
+        def next_batch(_step: int) -> dict:
+            return pre(next(loaders[rng.choice(len(loaders), p=weights / weights.sum())]))
+    else:
+        caches = [normalised_frames(pre, ds, list(config.input_features), config.chunk_size) for ds in datasets]
+        gen = torch.Generator().manual_seed(cfg.seed)
+
+        def next_batch(_step: int) -> dict:
+            i = rng.choice(len(caches), p=weights / weights.sum())
+            idx = torch.randint(len(datasets[i]), (cfg.batch_size,), generator=gen)
+            return {**{k: v[idx].to(cfg.device) for k, v in caches[i].items()},
+                    "task": [dataset_task(datasets[i])] * cfg.batch_size}
 
     result = _train_loop(policy, next_batch, cfg.steps, _optimizer(policy), f"pretrain {cfg.policy_type}")
     info = {"skills": skills, "datasets": [str(r) for r in roots], "steps": cfg.steps,
@@ -280,6 +325,14 @@ class FinetuneConfig:
 
 
 @torch.no_grad()
+def normalised_frames(pre, ds: LeRobotDataset, keys: list[str], chunk_size: int) -> dict[str, torch.Tensor]:
+    """`frame_tensors` of `ds`, normalised by the policy's preprocessor once for all steps."""
+    frames = frame_tensors(ds, keys, chunk_size)
+    batch = pre({**frames, "task": [dataset_task(ds)] * len(frames["action"])})
+    return {k: batch[k].cpu() for k in [*keys, "action", "action_is_pad"]}
+
+
+@torch.no_grad()
 def build_feature_cache(policy: ActLoraPolicy, pre, ds: LeRobotDataset, batch_size: int = 32) -> dict[str, torch.Tensor]:
     """Every frame of `ds`, normalised, with each camera replaced by its backbone feature map."""
     policy.eval()
@@ -316,9 +369,12 @@ def finetune(cfg: FinetuneConfig) -> TrainResult:
     optimizer = torch.optim.AdamW(trainable, lr=cfg.lr, weight_decay=0.0)
     gen = torch.Generator().manual_seed(cfg.seed)
 
-    if cfg.cache_features:
+    if cfg.cache_features or not uses_cameras(policy.config):
         t0 = time.perf_counter()
-        cache = build_feature_cache(policy, pre, ds)
+        if uses_cameras(policy.config):
+            cache = build_feature_cache(policy, pre, ds)
+        else:
+            cache = normalised_frames(pre, ds, list(policy.config.input_features), policy.config.chunk_size)
         cache_s = time.perf_counter() - t0
         n = len(ds)
 
@@ -326,7 +382,10 @@ def finetune(cfg: FinetuneConfig) -> TrainResult:
             idx = torch.randint(n, (min(cfg.batch_size, n),), generator=gen)
             return {k: v[idx].to(cfg.device) for k, v in cache.items()}
 
-        with policy.cached_backbone():
+        if uses_cameras(policy.config):
+            with policy.cached_backbone():
+                result = _train_loop(policy, next_batch, cfg.steps, optimizer, f"finetune {cfg.skill}")
+        else:
             result = _train_loop(policy, next_batch, cfg.steps, optimizer, f"finetune {cfg.skill}")
     else:
         cache_s = 0.0
