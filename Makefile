@@ -9,7 +9,8 @@ export PYOPENGL_PLATFORM ?= egl
 PYTHON312 ?= $(shell for p in python3.12 $$(pyenv root 2>/dev/null)/versions/3.12*/bin/python3.12 $$HOME/.pyenv/versions/3.12*/bin/python3.12; do \
   $$p -c 'import sys; sys.exit(sys.version_info[:2] != (3, 12))' >/dev/null 2>&1 && { echo $$p; break; }; done)
 
-.PHONY: help install test demo bench-sim record convert recover push pull bench-data
+.PHONY: help install test demo bench-sim record convert recover push pull bench-data pretrain finetune eval push-skill pull-skill bench-policy
+POLICY ?= act_lora
 help:
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
 
@@ -46,3 +47,21 @@ pull: ## fetch a dataset from the Hub: make pull REPO=user/name [SKILL=apply_but
 
 bench-data: ## recording overhead, MCAP MiB/min, conversion speed
 	HF_HUB_OFFLINE=1 $(BIN)/python -m pipeline.bench_data
+
+pretrain: ## record, convert and pretrain the base: make pretrain [SKILLS="place_bread push_plate"] [POLICY=act]
+	HF_HUB_OFFLINE=1 $(BIN)/colada pretrain --policy $(POLICY) $(if $(SKILLS),--skills "$(SKILLS)")
+
+finetune: ## learn a new skill: make finetune SKILL=apply_butter [POLICY=act]
+	HF_HUB_OFFLINE=1 $(BIN)/colada finetune $(SKILL) --policy $(POLICY)
+
+eval: ## rollouts with the skill's adapter: make eval SKILL=apply_butter [N=20] [POLICY=act]
+	HF_HUB_OFFLINE=1 $(BIN)/colada eval $(SKILL) -n $(or $(N),20) --policy $(POLICY)
+
+push-skill: ## push an adapter to the Hub: make push-skill SKILL=apply_butter REPO=user/name
+	$(BIN)/colada push-skill $(SKILL) $(REPO)
+
+pull-skill: ## fetch an adapter from the Hub: make pull-skill REPO=user/name [SKILL=apply_butter]
+	$(BIN)/colada pull-skill $(REPO) $(SKILL)
+
+bench-policy: ## ACT-LoRA vs stock ACT: latency, switch time, adapter size, fine-tune speed
+	HF_HUB_OFFLINE=1 $(BIN)/python -m pipeline.bench_policy

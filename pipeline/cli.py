@@ -66,6 +66,56 @@ def _cmd_pull(args: argparse.Namespace) -> None:
     print(pull(args.repo, args.skill, args.datasets_dir, revision=args.revision, overwrite=args.overwrite))
 
 
+def _cmd_pretrain(args: argparse.Namespace) -> None:
+    from pipeline.pretrain import KitchenPretrainConfig, run_pretrain
+
+    cfg = KitchenPretrainConfig(steps=args.steps, vision=args.vision, device=args.device)
+    if args.skills:
+        cfg.skills = tuple(args.skills.replace(",", " ").split())
+    if args.policy == "act":
+        from pipeline.train import PretrainConfig, pretrain
+        from pipeline.pretrain import STATE_KEYS, STATE_POLICY, VISION_POLICY
+
+        roots = [cfg.datasets_dir / s for s in cfg.skills]
+        pretrain(PretrainConfig(dataset_roots=roots, policy_type="act", output_dir=args.act_dir,
+                                policy=VISION_POLICY if cfg.vision else STATE_POLICY, steps=cfg.steps,
+                                batch_size=cfg.batch_size, device=cfg.device,
+                                observation_keys=None if cfg.vision else STATE_KEYS))
+    else:
+        run_pretrain(cfg)
+
+
+def _cmd_finetune(args: argparse.Namespace) -> None:
+    from pipeline.train import FinetuneConfig, finetune
+
+    if args.policy == "act":
+        finetune(FinetuneConfig(skill=args.skill, policy_type="act", base_dir=args.act_dir, steps=args.steps,
+                                output_dir=args.act_dir.parent / f"act_{args.skill}", device=args.device))
+    else:
+        finetune(FinetuneConfig(skill=args.skill, library=args.library, steps=args.steps, device=args.device))
+
+
+def _cmd_eval(args: argparse.Namespace) -> None:
+    from pipeline.evaluate import evaluate_checkpoint, evaluate_library_skill
+
+    if args.policy == "act":
+        evaluate_checkpoint(args.act_dir.parent / f"act_{args.skill}", args.skill, args.n)
+    else:
+        evaluate_library_skill(args.skill, args.library, args.n)
+
+
+def _cmd_push_skill(args: argparse.Namespace) -> None:
+    from pipeline.skill_library import SkillLibrary
+
+    print(SkillLibrary(args.library).push_skill(args.skill, args.repo, private=args.private))
+
+
+def _cmd_pull_skill(args: argparse.Namespace) -> None:
+    from pipeline.skill_library import SkillLibrary
+
+    print(SkillLibrary(args.library).pull_skill(args.repo, args.skill))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="colada", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -118,6 +168,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--revision", default=None)
     p.add_argument("--overwrite", action="store_true")
     p.add_argument("--datasets-dir", default="datasets")
+    from pathlib import Path
+
+    def policy_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--policy", default="act_lora", choices=["act_lora", "act"],
+                       help="act_lora (ours) or act (stock ACT, full fine-tuning baseline)")
+        p.add_argument("--library", type=Path, default=Path("skills"))
+        p.add_argument("--act-dir", type=Path, default=Path("outputs/act/base"),
+                       help="stock ACT baseline checkpoint (POLICY=act)")
+        p.add_argument("--device", default="cpu")
+
+    p = add("pretrain", _cmd_pretrain, "record, convert and pretrain the shared base on the pretraining skills")
+    p.add_argument("--skills", default="", help="comma or space separated [the 8 pretraining skills]")
+    p.add_argument("--steps", type=int, default=5000)
+    p.add_argument("--vision", action="store_true", help="the GPU configuration: three cameras")
+    policy_args(p)
+    p = add("finetune", _cmd_finetune, "learn a new skill's adapter from datasets/<skill> and register it")
+    p.add_argument("skill")
+    p.add_argument("--steps", type=int, default=1500)
+    policy_args(p)
+    p = add("eval", _cmd_eval, "rollouts of a skill with its adapter; success rate with a Wilson 95%% interval")
+    p.add_argument("skill")
+    p.add_argument("-n", type=int, default=20)
+    policy_args(p)
+    p = add("push-skill", _cmd_push_skill, "push a skill's adapter (with a card naming its base) to the Hub")
+    p.add_argument("skill")
+    p.add_argument("repo")
+    p.add_argument("--private", action="store_true", default=None)
+    p.add_argument("--library", type=Path, default=Path("skills"))
+    p = add("pull-skill", _cmd_pull_skill, "fetch a skill's adapter from the Hub (its base must be loaded)")
+    p.add_argument("repo")
+    p.add_argument("skill", nargs="?")
+    p.add_argument("--library", type=Path, default=Path("skills"))
     p = add("demo", _cmd_demo, "the main job: see README")
     p.add_argument("--output", default="outputs/demo")
     p.add_argument("--task", default="lettuce_sandwich_with_butter")

@@ -136,3 +136,21 @@ def evaluate_library_skill(skill: str, library: str | Path = "skills", episodes:
         lib.record_evaluation(skill, result.as_dict())
     print(f"eval: {result.summary()} in {result.seconds:.0f} s")
     return result
+
+
+def evaluate_checkpoint(checkpoint: str | Path, skill: str, episodes: int = 20, seed: int = EVAL_SEED,
+                        device: str = "cpu") -> EvalResult:
+    """Evaluate a stock LeRobot checkpoint (e.g. the full fine-tuning ACT baseline) on `skill`."""
+    from lerobot.policies.act.modeling_act import ACTPolicy
+    from lerobot.policies.factory import make_pre_post_processors
+
+    checkpoint = Path(checkpoint)
+    if not (checkpoint / "config.json").is_file():
+        raise FileNotFoundError(f"no LeRobot checkpoint at {checkpoint} (config.json missing)")
+    policy = ACTPolicy.from_pretrained(checkpoint).to(device).eval()
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint),
+                                         preprocessor_overrides={"device_processor": {"device": device}})
+    result = evaluate(PolicyController(policy, pre, post, skill), skill, episodes, seed)
+    print(f"eval: {result.summary()} in {result.seconds:.0f} s ({checkpoint})")
+    return result
+

@@ -1,0 +1,103 @@
+"""`make pretrain`: the kitchen's pretraining skills end to end. Scripted experts demonstrate each skill
+through the recorders (one MCAP per episode), the converter builds `datasets/<skill>/`, and the shared
+ACT-LoRA base trains with one adapter per skill. Steps whose output exists are not redone."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pipeline.convert import ConvertConfig, convert
+from pipeline.train import PretrainConfig, TrainResult, pretrain
+from recorders.session import record
+from sim.skills import SKILLS
+
+# The two skills the demo and the quality benchmark teach later are left out of pretraining.
+NEW_SKILLS = ("apply_butter", "pour_pepper")
+PRETRAIN_SKILLS = tuple(s for s in SKILLS if s not in NEW_SKILLS)
+
+# The CPU configuration: the policy reads the arm's joints and the kitchen's object state, no camera.
+# An image backbone (ResNet-18, 45 MB) alone exceeds the 20 MB a shipped base may take, and training
+# ACT on three 96x96 cameras to useful success takes hours on 2 cores (see README, "ACT-LoRA").
+STATE_POLICY: dict[str, Any] = {
+    "dim_model": 256, "dim_feedforward": 512, "n_encoder_layers": 3, "n_decoder_layers": 1,
+    "n_vae_encoder_layers": 2, "chunk_size": 20, "n_action_steps": 10,
+}
+STATE_KEYS = ("observation.state", "observation.environment_state")
+# The GPU configuration: the paper's visuomotor ACT-LoRA on all three cameras.
+VISION_POLICY: dict[str, Any] = {
+    "dim_model": 256, "dim_feedforward": 1024, "n_encoder_layers": 4, "n_decoder_layers": 4, "chunk_size": 50,
+    "n_action_steps": 50,
+}
+
+
+@dataclass
+class KitchenPretrainConfig:
+    """Defaults reproduce the shipped base (`policies/pretrained/kitchen/`)."""
+
+    skills: tuple[str, ...] = PRETRAIN_SKILLS
+    episodes: int = 25
+    """Scripted demonstrations recorded per skill (failed ones are dropped at conversion)."""
+    seed: int = 1000
+    """Scene seed of the first demonstration."""
+    noise: float = 0.002
+    """Demonstrator waypoint noise (m std)."""
+    recordings_dir: Path = Path("recordings")
+    datasets_dir: Path = Path("datasets")
+    library: Path = Path("skills")
+    steps: int = 5000
+    batch_size: int = 32
+    vision: bool = False
+    """True: the GPU configuration (three cameras); False: the CPU state configuration."""
+    device: str = "cpu"
+    policy: dict[str, Any] = field(default_factory=dict)
+    """Extra overrides of the policy configuration."""
+
+
+def _recordings(skill: str, cfg: KitchenPretrainConfig) -> Path:
+    folder = Path(cfg.recordings_dir) / skill
+    have = len(list(folder.glob("episode_*.mcap"))) if folder.is_dir() else 0
+    if have < cfg.episodes:
+        record(skill, cfg.episodes - have, "scripted", folder, seed=cfg.seed + have, noise=cfg.noise)
+    return folder
+
+
+def run_pretrain(cfg: KitchenPretrainConfig = KitchenPretrainConfig()) -> TrainResult:
+    """Record (if missing), convert (if missing) and pretrain; write `pretrain.json` beside the base."""
+    roots = []
+    for skill in cfg.skills:
+        root = Path(cfg.datasets_dir) / skill
+        if not (root / "meta" / "info.json").is_file():
+            convert(skill, _recordings(skill, cfg), ConvertConfig(datasets_dir=cfg.datasets_dir, only_success=True))
+        roots.append(root)
+    policy = {**(VISION_POLICY if cfg.vision else STATE_POLICY), **cfg.policy}
+    train_cfg = PretrainConfig(dataset_roots=roots, library=cfg.library, policy=policy, steps=cfg.steps,
+                               batch_size=cfg.batch_size, device=cfg.device,
+                               observation_keys=None if cfg.vision else STATE_KEYS)
+    result = pretrain(train_cfg)
+    write_manifest(cfg)
+    return result
+
+
+def write_manifest(cfg: KitchenPretrainConfig) -> Path:
+    """The command, configuration, training figures and base hash, next to the base they describe."""
+    from pipeline.skill_library import SkillLibrary
+
+    lib = SkillLibrary(cfg.library)
+    manifest = {
+        "command": "make pretrain",
+        "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(cfg).items()},
+        "base_hash": lib.base_hash(),
+        "training": lib.base_info().get("pretraining", {}),
+    }
+    path = lib.base_dir / "pretrain.json"
+    fd, tmp = tempfile.mkstemp(dir=lib.base_dir, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(manifest, f, indent=1)
+    os.replace(tmp, path)
+    return path
