@@ -73,11 +73,13 @@ def load_library(path: Path, phrasing_set: bool = True) -> list[LibrarySkill]:
     ]
 
 
-def _candidates(encoder: TextEncoder, strategy: Strategy, queries, skills_file: Path, lexicon: Lexicon):
+def _candidates(encoder: TextEncoder, strategy: Strategy, queries, skills_file: Path, lexicon: Lexicon,
+                cache: dict | None = None):
     """Per (fold, query): gt-in-library skill or None, best eligible name, best and second score."""
     library = load_library(skills_file, strategy.phrasing_set)
     rule = DecisionRule(threshold=0.0, verb_check=strategy.verb_check, object_check=strategy.object_check)
-    matcher = SkillMatcher(encoder, rule, lexicon)
+    matcher = SkillMatcher(encoder, rule, lexicon, cache)
+    matcher.prime([t for t, _ in queries])
     rows = []
     folds = [None] + [s.name for s in library]
     for held_out in folds:
@@ -125,13 +127,19 @@ def calibrate(encoder: TextEncoder, wrong_cost: float = 5.0,
     """Fit and evaluate every strategy; one dict per strategy with calib and test figures."""
     splits = load_paraphrases(paraphrases_file)
     lexicon = Lexicon(lexicon_file)
-    report = []
+    report, cache = [], {}
     for s in STRATEGIES:
-        calib = _candidates(encoder, s, splits["calib"], skills_file, lexicon)
-        test = _candidates(encoder, s, splits["test"], skills_file, lexicon)
+        calib = _candidates(encoder, s, splits["calib"], skills_file, lexicon, cache)
+        test = _candidates(encoder, s, splits["test"], skills_file, lexicon, cache)
         t, m = fit(calib, s, wrong_cost)
         report.append({"strategy": s.name, "threshold": t, "margin": m, "verb_check": s.verb_check, "object_check": s.object_check,
                        "calib": _evaluate(calib, t, m), "test": _evaluate(test, t, m)})
+    # Raw cosine held to the default rule's threshold: what the guards prevent at equal recall level.
+    raw, t = STRATEGIES[0], report[-1]["threshold"]
+    calib = _candidates(encoder, raw, splits["calib"], skills_file, lexicon, cache)
+    test = _candidates(encoder, raw, splits["test"], skills_file, lexicon, cache)
+    report.append({"strategy": f"cosine at threshold {t:.2f} (reference)", "threshold": t, "margin": 0.0,
+                   "verb_check": False, "object_check": False, "calib": _evaluate(calib, t, 0.0), "test": _evaluate(test, t, 0.0)})
     return report
 
 

@@ -109,13 +109,19 @@ class Lexicon:
 class SkillMatcher:
     """Scores requests against the skill library and applies the decision rule."""
 
-    def __init__(self, encoder: TextEncoder, rule: DecisionRule, lexicon: Lexicon) -> None:
+    def __init__(self, encoder: TextEncoder, rule: DecisionRule, lexicon: Lexicon,
+                 cache: dict[str, np.ndarray] | None = None) -> None:
         self.encoder, self.rule, self.lexicon = encoder, rule, lexicon
         self.skills: dict[str, LibrarySkill] = {}
-        self._cache: dict[str, np.ndarray] = {}
+        self._cache = {} if cache is None else cache  # text -> embedding, shareable between matchers
 
     def set_skills(self, skills: list[LibrarySkill]) -> None:
         self.skills = {s.name: s for s in skills}
+        self.prime([t for s in skills for t in s.texts()])
+
+    def prime(self, texts: list[str]) -> None:
+        """Embed `texts` in one batch (one call per text is several times slower)."""
+        self._embed(list(texts))
 
     def add_skill(self, skill: LibrarySkill) -> None:
         self.skills[skill.name] = skill
