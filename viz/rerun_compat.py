@@ -96,6 +96,7 @@ def save_rrd(rec: rr.RecordingStream, path: str | Path, blueprint: rrb.Blueprint
         rec.save(tmp, default_blueprint=blueprint)
         rec.flush()
         rec.disconnect()
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; an .rrd is meant to be shared
         Path(tmp).replace(path)
     finally:
         Path(tmp).unlink(missing_ok=True)
@@ -104,8 +105,9 @@ def save_rrd(rec: rr.RecordingStream, path: str | Path, blueprint: rrb.Blueprint
 
 def scene_view(origin: str, name: str, eye=(1.35, -0.95, 0.95), target=(0.35, 0.05, 0.1)) -> rrb.Spatial3DView:
     """A 3D view looking at the kitchen table from the front right, z up."""
-    return rrb.Spatial3DView(origin=origin, name=name, background=[40, 40, 48],
-                             eye_controls=rrb.EyeControls3D(position=eye, look_target=target, eye_up=(0, 0, 1)))
+    return rrb.Spatial3DView(
+        origin=origin, name=name, background=rrb.Background(kind="SolidColor", color=[40, 40, 48]),
+        eye_controls=rrb.EyeControls3D(kind="Orbital", position=eye, look_target=target, eye_up=(0, 0, 1)))
 
 
 # -- reading back ------------------------------------------------------------------------------------------

@@ -9,14 +9,14 @@ from viz import rerun_compat as rc
 from viz.episode import LogOptions, episode_blueprint, load_dataset_episode, load_mcap_episode, log_episode
 from viz.output import ViewerConfig, finish
 
-APP_ID = "colada"
+APP_ID = "colada"  # one app id per view below: the viewer keeps a stored blueprint per app id
 
 
 def view_dataset(skill: str, episode: int = 0, datasets_dir: str | Path = "datasets",
                  viewer: ViewerConfig = ViewerConfig(), options: LogOptions = LogOptions()) -> Path:
     """Episode `episode` of datasets/<skill>/ -> outputs/viz/<skill>_episode<i>.rrd (or viewer.save)."""
     ep = load_dataset_episode(skill, episode, datasets_dir)
-    rec = rc.new_recording(APP_ID)
+    rec = rc.new_recording(f"{APP_ID}_episode")
     log_episode(rec, "episode", ep, options)
     return finish(rec, episode_blueprint("episode", list(ep.images)), f"{skill}_episode{episode}", viewer)
 
@@ -24,7 +24,7 @@ def view_dataset(skill: str, episode: int = 0, datasets_dir: str | Path = "datas
 def view_mcap(path: str | Path, viewer: ViewerConfig = ViewerConfig(), options: LogOptions = LogOptions()) -> Path:
     """A raw MCAP recording -> outputs/viz/<file stem>.rrd (or viewer.save)."""
     ep = load_mcap_episode(path)
-    rec = rc.new_recording(APP_ID)
+    rec = rc.new_recording(f"{APP_ID}_episode")
     log_episode(rec, "episode", ep, options)
     skill = ep.metadata.get("skill", "mcap")
     return finish(rec, episode_blueprint("episode", list(ep.images)), f"{skill}_{Path(path).stem}", viewer)
@@ -34,7 +34,7 @@ def view_rollout(cfg, viewer: ViewerConfig = ViewerConfig(), controller=None) ->
     """A learned skill's rollout beside the scripted demonstration (`cfg`: viz.rollout.RolloutViewConfig)."""
     from viz.rollout import log_rollout_view, rollout_blueprint
 
-    rec = rc.new_recording(APP_ID)
+    rec = rc.new_recording(f"{APP_ID}_rollout")
     runs = log_rollout_view(rec, cfg, controller)
     return finish(rec, rollout_blueprint([r.root for r in runs]), f"{cfg.skill}_rollout", viewer)
 
@@ -45,7 +45,7 @@ def view_session(log: str | Path, extras=None, viewer: ViewerConfig = ViewerConf
 
     events = read_session(log)
     extras = extras or SessionExtras()
-    rec = rc.new_recording(APP_ID)
+    rec = rc.new_recording(f"{APP_ID}_session")
     counts = log_session(rec, events, extras)
     roots = [f"session/rollouts/step{e.get('step')}_{e.get('skill')}" for e in events
              if e["event"] == "stage_end" and e.get("stage") == "execute"
