@@ -9,7 +9,7 @@ export PYOPENGL_PLATFORM ?= egl
 PYTHON312 ?= $(shell for p in python3.12 $$(pyenv root 2>/dev/null)/versions/3.12*/bin/python3.12 $$HOME/.pyenv/versions/3.12*/bin/python3.12; do \
   $$p -c 'import sys; sys.exit(sys.version_info[:2] != (3, 12))' >/dev/null 2>&1 && { echo $$p; break; }; done)
 
-.PHONY: help install test demo bench-sim record convert recover push pull bench-data pretrain finetune eval push-skill pull-skill bench-policy
+.PHONY: help install test demo bench-sim record convert recover push pull bench-data pretrain finetune eval push-skill pull-skill bench-policy chat study agent-calibrate viz viz-mcap
 POLICY ?= act_lora
 help:
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -65,3 +65,18 @@ pull-skill: ## fetch an adapter from the Hub: make pull-skill REPO=user/name [SK
 
 bench-policy: ## ACT-LoRA vs stock ACT: latency, switch time, adapter size, fine-tune speed
 	HF_HUB_OFFLINE=1 $(BIN)/python -m pipeline.bench_policy
+
+chat: ## talk with the robot in the kitchen [SCRIPT=file.yaml]
+	HF_HUB_OFFLINE=1 $(BIN)/colada chat $(if $(SCRIPT),--script $(SCRIPT))
+
+study: ## the paper's two-phase study: COLADA vs inverse-semantics vs inarticulate agents
+	HF_HUB_OFFLINE=1 $(BIN)/colada study
+
+agent-calibrate: ## fit the skill-lookup threshold on the shipped paraphrase set
+	HF_HUB_OFFLINE=1 $(BIN)/colada agent-calibrate --write
+
+viz: ## a dataset episode in Rerun: make viz SKILL=place_bread [EPISODE=0]
+	HF_HUB_OFFLINE=1 $(BIN)/colada viz dataset $(SKILL) --episode $(or $(EPISODE),0)
+
+viz-mcap: ## a raw recording in Rerun: make viz-mcap FILE=recordings/place_bread/episode_000000.mcap
+	$(BIN)/colada viz mcap $(FILE)

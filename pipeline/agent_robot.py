@@ -84,7 +84,8 @@ class SimRobot:
         self.env = KitchenEnv("place_bread", image_size=config.image_size)
         self._controller: PolicyController | None = None
         self._encoder = None
-        self._pretrained = set(config.pretrained_skills or self.library.base_info().get("skills", []))
+        pretrained = self.library.base_info().get("pretraining", {}).get("skills", [])
+        self._pretrained = set(config.pretrained_skills or pretrained)
         self.env.reset(seed=config.seed)
 
     # ----------------------------------------------------------------------------------- library

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 
 def _cmd_skills(args: argparse.Namespace) -> None:
@@ -116,6 +117,65 @@ def _cmd_pull_skill(args: argparse.Namespace) -> None:
     print(SkillLibrary(args.library).pull_skill(args.repo, args.skill))
 
 
+def _agent_config(args: argparse.Namespace):
+    from pipeline.agent import AgentConfig, EncoderConfig, LLMConfig, LookupConfig
+
+    cfg = AgentConfig(agent=args.agent, encoder=EncoderConfig(name=args.encoder, clip_model=args.clip_model),
+                      lookup=LookupConfig(threshold=args.threshold),
+                      llm=LLMConfig(backend=args.llm, base_url=args.llm_base_url, model=args.llm_model),
+                      propose_each_skill=args.propose_each_skill, n_demos=args.demos)
+    if args.memory:
+        cfg.memory_path = Path(args.memory)
+    if args.log_dir:
+        cfg.log_dir = Path(args.log_dir)
+    if args.robot:
+        cfg.robot = args.robot
+    return cfg
+
+
+def _cmd_chat(args: argparse.Namespace) -> None:
+    from pipeline.agent import chat
+
+    chat(args.script, _agent_config(args))
+
+
+def _cmd_study(args: argparse.Namespace) -> None:
+    from dataclasses import replace
+
+    from pipeline.agent import study
+
+    cfg = replace(_agent_config(args), study_trials=args.trials)
+    study(cfg, out_dir=Path(args.out) if args.out else None)
+
+
+def _cmd_agent_calibrate(args: argparse.Namespace) -> None:
+    from pipeline.agent.calibration import main as calibrate
+
+    calibrate(args.rest)
+
+
+def _viewer(args: argparse.Namespace):
+    from viz.output import ViewerConfig
+
+    return ViewerConfig(save=args.save, spawn=args.spawn, serve=args.serve, web_port=args.web_port)
+
+
+def _cmd_viz(args: argparse.Namespace) -> None:
+    from viz import views
+
+    if args.view == "dataset":
+        views.view_dataset(args.target, args.episode, args.datasets_dir, _viewer(args))
+    elif args.view == "mcap":
+        views.view_mcap(args.target, _viewer(args))
+    elif args.view == "rollout":
+        from viz.rollout import RolloutViewConfig
+
+        views.view_rollout(RolloutViewConfig(args.target, str(args.library), args.seed, args.max_steps,
+                                             not args.no_demo), _viewer(args))
+    else:
+        views.view_session(args.target, None, _viewer(args))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="colada", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -168,8 +228,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--revision", default=None)
     p.add_argument("--overwrite", action="store_true")
     p.add_argument("--datasets-dir", default="datasets")
-    from pathlib import Path
-
     def policy_args(p: argparse.ArgumentParser) -> None:
         p.add_argument("--policy", default="act_lora", choices=["act_lora", "act"],
                        help="act_lora (ours) or act (stock ACT, full fine-tuning baseline)")
@@ -200,6 +258,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("repo")
     p.add_argument("skill", nargs="?")
     p.add_argument("--library", type=Path, default=Path("skills"))
+    def agent_args(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--agent", default="colada", choices=["colada", "inverse_semantics", "inarticulate"])
+        p.add_argument("--encoder", default="minilm", choices=["minilm", "clip"])
+        p.add_argument("--clip-model", default="openai/clip-vit-base-patch32", help="CLIP name or local folder")
+        p.add_argument("--llm", default="rules", choices=["rules", "openai"],
+                       help="rules (offline) or any OpenAI-compatible chat endpoint with tool calling")
+        p.add_argument("--llm-base-url", default=None, help="e.g. http://127.0.0.1:11434/v1 (Ollama)")
+        p.add_argument("--llm-model", default="gpt-4o-mini")
+        p.add_argument("--threshold", type=float, default=None, help="lookup threshold [calibrated per encoder]")
+        p.add_argument("--propose-each-skill", action="store_true", help="Algorithm 1's per-skill proposals")
+        p.add_argument("--demos", type=int, default=5, help="demonstrations asked per new skill")
+        p.add_argument("--memory", default=None, help="task memory file [outputs/agent/memory.json]")
+        p.add_argument("--log-dir", default=None, help="session logs [outputs/agent/sessions]")
+        p.add_argument("--robot", default=None, help="robot backend module:callable [the sim kitchen]")
+
+    p = add("chat", _cmd_chat, "talk with the robot in the simulated kitchen")
+    p.add_argument("--script", default=None, help="a scripted user (YAML/JSON) instead of the terminal")
+    agent_args(p)
+    p = add("study", _cmd_study, "the paper's two-phase study: COLADA vs the two baseline agents")
+    p.add_argument("--trials", type=int, default=4)
+    p.add_argument("--out", default=None)
+    agent_args(p)
+    p = add("agent-calibrate", _cmd_agent_calibrate, "fit the skill-lookup threshold on the paraphrase set")
+    p.add_argument("rest", nargs=argparse.REMAINDER, help="--encoder minilm|clip --wrong-cost 5 --write")
+    p = add("viz", _cmd_viz, "Rerun views: a dataset episode, an MCAP recording, a rollout, a dialogue session")
+    p.add_argument("view", choices=["dataset", "mcap", "rollout", "session"])
+    p.add_argument("target", help="skill (dataset, rollout), MCAP file (mcap) or session log (session)")
+    p.add_argument("--episode", type=int, default=0)
+    p.add_argument("--datasets-dir", default="datasets")
+    p.add_argument("--library", type=Path, default=Path("skills"))
+    p.add_argument("--seed", type=int, default=100_000)
+    p.add_argument("--max-steps", type=int, default=None)
+    p.add_argument("--no-demo", action="store_true", help="rollout only, without the scripted demonstration")
+    p.add_argument("--save", default=None, help="the .rrd to write [outputs/viz/<name>.rrd]")
+    p.add_argument("--spawn", action="store_true", help="open the native viewer (needs a display)")
+    p.add_argument("--serve", action="store_true", help="serve the web viewer on 127.0.0.1")
+    p.add_argument("--web-port", type=int, default=9090)
     p = add("demo", _cmd_demo, "the main job: see README")
     p.add_argument("--output", default="outputs/demo")
     p.add_argument("--task", default="lettuce_sandwich_with_butter")

@@ -47,10 +47,17 @@ class PolicyController:
             self.policy.set_skill(self.skill)
         self.policy.reset()
 
+    def _task(self) -> str:
+        """The skill's task text: its adapter's description, else the kitchen skill's."""
+        learned = getattr(self.policy.config, "skills", {}) or {}
+        if self.skill in learned:
+            return learned[self.skill]
+        return get_skill(self.skill).description if self.skill else ""
+
     @torch.no_grad()
     def act(self, obs: dict[str, Any]) -> np.ndarray:
         batch = preprocess_observation(obs)
-        batch["task"] = [get_skill(self.skill).description] if self.skill else [""]
+        batch["task"] = [self._task()]
         batch = self.pre(batch)
         action = self.policy.select_action(batch)
         action = self.post(action)

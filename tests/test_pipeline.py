@@ -1,0 +1,83 @@
+"""The stages end to end on tiny configs: scripted demonstrations -> MCAP -> dataset -> pretrain ->
+fine-tune -> rollouts, and the dialogue agent's robot over them. Real sim, real files, real training."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from pipeline.agent.robot import Robot
+from pipeline.agent_robot import SimRobot, SimRobotConfig
+from pipeline.evaluate import PolicyController, evaluate, wilson_interval
+from pipeline.pretrain import KitchenPretrainConfig, run_pretrain
+from pipeline.skill_library import SkillLibrary
+
+TINY = {"dim_model": 32, "dim_feedforward": 64, "n_heads": 2, "n_encoder_layers": 1, "n_decoder_layers": 1,
+        "n_vae_encoder_layers": 1, "chunk_size": 10, "n_action_steps": 10}
+
+
+def test_wilson_interval() -> None:
+    lo, hi = wilson_interval(0, 20)
+    assert lo == 0.0 and abs(hi - 0.161) < 1e-3
+    lo, hi = wilson_interval(10, 20)
+    assert abs(lo - 0.299) < 1e-3 and abs(hi - 0.701) < 1e-3
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory) -> KitchenPretrainConfig:
+    root = tmp_path_factory.mktemp("pipeline")
+    cfg = KitchenPretrainConfig(skills=("place_bread", "place_cheese"), episodes=2, steps=4, batch_size=4,
+                                recordings_dir=root / "recordings", datasets_dir=root / "datasets",
+                                library=root / "skills", policy=TINY)
+    run_pretrain(cfg)
+    return cfg
+
+
+def test_make_pretrain_pipeline(workspace: KitchenPretrainConfig) -> None:
+    lib = SkillLibrary(workspace.library)
+    assert lib.list_skills() == ["place_bread", "place_cheese"]
+    for skill in workspace.skills:
+        assert len(list((workspace.recordings_dir / skill).glob("episode_*.mcap"))) == 2
+        assert (workspace.datasets_dir / skill / "meta" / "info.json").is_file()
+    manifest = (lib.base_dir / "pretrain.json").read_text()
+    assert lib.base_hash() in manifest and '"command": "make pretrain"' in manifest
+
+
+def test_policy_rollouts_report_real_outcomes(workspace: KitchenPretrainConfig) -> None:
+    """An (untrained) policy drives the kitchen through the eval stage; outcomes come from the check."""
+    policy, pre, post = SkillLibrary(workspace.library).load_policy(["place_bread"])
+    result = evaluate(PolicyController(policy, pre, post, "place_bread"), "place_bread", episodes=1, progress=False)
+    assert len(result.successes) == 1 and result.successes == [False]
+    assert result.steps == [300]
+
+
+def test_sim_robot_learns_a_skill(workspace: KitchenPretrainConfig, tmp_path: Path) -> None:
+    """The agent's robot: record demonstrations, learn the adapter, register it, execute it."""
+    lib_copy = tmp_path / "skills"
+    import shutil
+
+    shutil.copytree(workspace.library, lib_copy)
+    robot = SimRobot(SimRobotConfig(library=lib_copy, datasets_dir=tmp_path / "datasets",
+                                    recordings_dir=tmp_path / "recordings", finetune_steps=3,
+                                    finetune_batch_size=4, execute_timeout_steps=20))
+    assert isinstance(robot, Robot)
+    assert {s.name: s.origin for s in robot.known_skills()} == {"place_bread": "pretrained",
+                                                                "place_cheese": "pretrained"}
+    robot.reset_scene("lettuce_sandwich_with_butter")
+    result = robot.execute("place_bread")
+    assert result.success is False and result.seconds == pytest.approx(20 / 20)
+    robot.reset_scene("lettuce_sandwich_with_butter")
+    assert robot.human_perform("put the bread on the plate").success
+    demos = robot.record_demos("butter_the_bread", "spread some butter on the bread", 2)
+    assert demos.n_ok == 2 and len(demos.paths) == 2
+    # The last demonstration ran in the task's scene: the bread is buttered there now.
+    assert robot.env.kitchen.progress.butter.mean() >= 0.8
+    trained = robot.learn_skill("butter_the_bread", "spread some butter on the bread", demos.paths)
+    assert trained.ok, trained.error
+    entries = {s.name: s for s in robot.known_skills()}
+    assert entries["butter_the_bread"].origin == "learned"
+    assert entries["butter_the_bread"].description == "spread some butter on the bread"
+    assert robot.execute("butter_the_bread").seconds > 0
+    assert robot.task_success("lettuce_sandwich_with_butter") is False
+    assert robot.task_success("a sandwich nobody defined") is None
