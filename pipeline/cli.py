@@ -28,7 +28,8 @@ def _cmd_bench_sim(args: argparse.Namespace) -> None:
 def _cmd_demo(args: argparse.Namespace) -> None:
     from pipeline.demo import DemoConfig, run_demo
 
-    run_demo(DemoConfig(output=args.output, task=args.task, seed=args.seed))
+    run_demo(DemoConfig(output=Path(args.output), seed=args.seed, demos=args.demos,
+                        finetune_steps=args.finetune_steps, video=not args.no_video))
 
 
 def _cmd_record(args: argparse.Namespace) -> None:
@@ -297,8 +298,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--web-port", type=int, default=9090)
     p = add("demo", _cmd_demo, "the main job: see README")
     p.add_argument("--output", default="outputs/demo")
-    p.add_argument("--task", default="lettuce_sandwich_with_butter")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--demos", type=int, default=5)
+    p.add_argument("--finetune-steps", type=int, default=1500)
+    p.add_argument("--no-video", action="store_true")
     return parser
 
 

@@ -38,7 +38,11 @@ class PolicyController:
         self.policy, self.pre, self.post = policy, preprocessor, postprocessor
         self.device = next(policy.parameters()).device
         self.skill = skill
-        self.last_chunk: np.ndarray | None = None
+
+    @property
+    def uses_cameras(self) -> bool:
+        """Whether the policy reads camera images (else the kitchen need not render)."""
+        return bool(getattr(self.policy.config, "image_features", None))
 
     def reset(self, skill: str | None = None) -> None:
         """Start an episode; for ACT-LoRA, hot-swap to `skill`'s adapter."""
@@ -117,7 +121,8 @@ def evaluate(controller: PolicyController, skill: str, episodes: int = 20, seed:
              image_size: int = 96, progress: bool = True) -> EvalResult:
     """`episodes` rollouts of `skill` from seeds `seed`, `seed + 1`, ..."""
     get_skill(skill)
-    env = KitchenEnv(skill, image_size=image_size)
+    env = KitchenEnv(skill, obs_type="pixels_agent_pos" if controller.uses_cameras else "state",
+                     image_size=image_size)
     result = EvalResult(skill)
     t0 = time.perf_counter()
     bar = tqdm(range(episodes), desc=f"eval {skill}", unit="episode", disable=not progress)
