@@ -84,6 +84,7 @@ class SimRobot:
         self.env = KitchenEnv("place_bread", image_size=config.image_size)
         self._controller: PolicyController | None = None
         self._encoder = None
+        self._demos = 0  # demonstrations recorded so far (each gets a fresh scene seed)
         pretrained = self.library.base_info().get("pretraining", {}).get("skills", [])
         self._pretrained = set(config.pretrained_skills or pretrained)
         self.env.reset(seed=config.seed)
@@ -160,17 +161,20 @@ class SimRobot:
 
     # ----------------------------------------------------------------------------------- learning
     def record_demos(self, skill_name: str, description: str, n: int) -> DemoResult:
-        """`n - 1` demonstrations in fresh scenes set up for the skill, then the last one in the
-        task's scene, which leaves the step done."""
+        """`n` demonstrations in fresh scenes set up for the skill (the user resets the scene between
+        demonstrations), then the step itself in the task's scene, also recorded: it counts as one
+        more demonstration when it passes the check, and leaves the step done."""
         kitchen_skill = self._kitchen_skill(skill_name, description)
         out = Path(self.config.recordings_dir) / skill_name
         source = _Demonstrator(kitchen_skill, self.config.demo_noise)
-        paths, seconds = [], 0.0
         fresh = KitchenEnv(kitchen_skill, image_size=self.config.image_size)
-        sessions = [(RecordingSession(skill_name, out, env=fresh), self.config.demo_seed)] * max(0, n - 1)
-        sessions.append((RecordingSession(skill_name, out, env=_LiveScene(self.env, kitchen_skill)), self.config.seed))
-        for i, (session, seed) in enumerate(sessions):
-            result = session.record_episode(source, seed=seed + i, notes=f"demonstration of {description!r}")
+        runs = [(RecordingSession(skill_name, out, env=fresh), self.config.demo_seed + self._demos + i)
+                for i in range(n)]
+        runs.append((RecordingSession(skill_name, out, env=_LiveScene(self.env, kitchen_skill)), self.config.seed))
+        self._demos += n
+        paths, seconds = [], 0.0
+        for session, seed in runs:
+            result = session.record_episode(source, seed=seed, notes=f"demonstration of {description!r}")
             print(f"{skill_name}  {result.line()}", flush=True)
             seconds += result.steps / self.env.kitchen.fps
             if result.path is not None and result.success:

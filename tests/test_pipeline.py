@@ -60,7 +60,7 @@ def test_sim_robot_learns_a_skill(workspace: KitchenPretrainConfig, tmp_path: Pa
     shutil.copytree(workspace.library, lib_copy)
     robot = SimRobot(SimRobotConfig(library=lib_copy, datasets_dir=tmp_path / "datasets",
                                     recordings_dir=tmp_path / "recordings", finetune_steps=3,
-                                    finetune_batch_size=4, execute_timeout_steps=20))
+                                    finetune_batch_size=4, execute_timeout_steps=20, demo_noise=0.0))
     assert isinstance(robot, Robot)
     assert {s.name: s.origin for s in robot.known_skills()} == {"place_bread": "pretrained",
                                                                 "place_cheese": "pretrained"}
@@ -70,7 +70,7 @@ def test_sim_robot_learns_a_skill(workspace: KitchenPretrainConfig, tmp_path: Pa
     robot.reset_scene("lettuce_sandwich_with_butter")
     assert robot.human_perform("put the bread on the plate").success
     demos = robot.record_demos("butter_the_bread", "spread some butter on the bread", 2)
-    assert demos.n_ok == 2 and len(demos.paths) == 2
+    assert demos.n_ok == 3 and len(demos.paths) == 3  # 2 in fresh scenes + the step in the task's scene
     # The last demonstration ran in the task's scene: the bread is buttered there now.
     assert robot.env.kitchen.progress.butter.mean() >= 0.8
     trained = robot.learn_skill("butter_the_bread", "spread some butter on the bread", demos.paths)
