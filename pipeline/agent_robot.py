@@ -205,6 +205,18 @@ def copy_library(source: Path, target: Path) -> Path:
     return target
 
 
+def study_robot_factory(library: Path, out_dir: Path, **config):
+    """Robots for `study`: each (agent, trial) teaches its own copy of `library`, with its own data."""
+
+    def factory(agent: str, trial: int) -> SimRobot:
+        run = Path(out_dir) / agent / f"trial{trial}"
+        return SimRobot(SimRobotConfig(library=copy_library(Path(library), run / "skills"),
+                                       datasets_dir=run / "datasets", recordings_dir=run / "recordings",
+                                       **config))
+
+    return factory
+
+
 def make_robot(agent: str = "colada", config: SimRobotConfig | None = None) -> SimRobot:
     """The agent's robot factory (`AgentConfig.robot`)."""
     return SimRobot(config or SimRobotConfig())

@@ -145,8 +145,11 @@ def _cmd_study(args: argparse.Namespace) -> None:
 
     from pipeline.agent import study
 
+    from pipeline.agent_robot import study_robot_factory
+
     cfg = replace(_agent_config(args), study_trials=args.trials)
-    study(cfg, out_dir=Path(args.out) if args.out else None)
+    out = Path(args.out) if args.out else cfg.log_dir.parent / "study"
+    study(cfg, robot_factory=study_robot_factory(args.library, out), out_dir=out)
 
 
 def _cmd_agent_calibrate(args: argparse.Namespace) -> None:
@@ -279,6 +282,8 @@ def build_parser() -> argparse.ArgumentParser:
     agent_args(p)
     p = add("study", _cmd_study, "the paper's two-phase study: COLADA vs the two baseline agents")
     p.add_argument("--trials", type=int, default=4)
+    p.add_argument("--library", type=Path, default=Path("policies/pretrained/kitchen"),
+                   help="pretrained skill library each participant's robot starts from (copied)")
     p.add_argument("--out", default=None)
     agent_args(p)
     p = add("agent-calibrate", _cmd_agent_calibrate, "fit the skill-lookup threshold on the paraphrase set")
