@@ -187,14 +187,14 @@ class SimRobot:
         try:
             convert(skill_name, demos, ConvertConfig(datasets_dir=self.config.datasets_dir, task=description,
                                                      only_success=True))
-            finetune(FinetuneConfig(skill=skill_name, datasets_dir=self.config.datasets_dir,
-                                    library=self.config.library, steps=self.config.finetune_steps,
-                                    batch_size=self.config.finetune_batch_size, device=self.config.device))
+            trained = finetune(FinetuneConfig(skill=skill_name, datasets_dir=self.config.datasets_dir,
+                                              library=self.config.library, steps=self.config.finetune_steps,
+                                              batch_size=self.config.finetune_batch_size, device=self.config.device))
             if self._controller is not None:  # hot-add the new adapter to the loaded base
                 self.library.attach_skill(self._controller.policy, skill_name)
         except (ValueError, RuntimeError, OSError) as error:
             return TrainResult(False, time.perf_counter() - t0, str(error))
-        return TrainResult(True, time.perf_counter() - t0)
+        return TrainResult(True, time.perf_counter() - t0, losses=trained.losses)
 
 
 def copy_library(source: Path, target: Path) -> Path:

@@ -107,6 +107,10 @@ def run_demo(config: DemoConfig = DemoConfig()) -> list[Path]:
         print("\n".join(_steps_report(log)))
         if config.video:
             _write_video(out / f"session{session}.mp4", frames)
+        from viz.output import ViewerConfig
+        from viz.views import view_session
+
+        view_session(log, None, ViewerConfig(save=str(out / f"session{session}.rrd")))
     summary = {"logs": [str(p) for p in logs], "metrics": [log_metrics(p) for p in logs]}
     (out / "summary.yaml").write_text(yaml.safe_dump(summary, sort_keys=False))
     print(f"\ndemo: {len(logs)} sessions; logs {', '.join(map(str, logs))}; videos and summary in {out}")

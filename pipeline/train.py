@@ -140,6 +140,8 @@ class TrainResult:
     first_loss: float
     final_loss: float
     extra: dict[str, Any] = field(default_factory=dict)
+    losses: list[float] = field(default_factory=list)
+    """The loss of every step (the loss curve)."""
 
 
 def _train_loop(policy, next_batch: Callable[[int], dict], steps: int, optimizer, desc: str,
@@ -166,7 +168,7 @@ def _train_loop(policy, next_batch: Callable[[int], dict], steps: int, optimizer
     timed = max(steps - 1, 1)
     return TrainResult(
         steps=steps, seconds=end - start, step_seconds=(end - t1) / timed if steps > 1 else end - start,
-        first_loss=losses[0], final_loss=float(np.mean(losses[-10:])),
+        first_loss=losses[0], final_loss=float(np.mean(losses[-10:])), losses=losses,
     )
 
 

@@ -67,6 +67,8 @@ def test_unknown_skill_is_taught_then_reused_next_session(tmp_path):
     robot.calls.clear()
     events2, m2, _ = session(tmp_path, robot, ["make me a veggie sandwich", "yes"])
     assert by(events2, "plan")[0]["source"] == "memory"
+    # Known recipe and every step known: the request is the only thing the user is asked.
+    assert [e["kind"] for e in by(events2, "say") if e["ask"]] == ["request"]
     assert ("execute", "sprinkle_pepper") in robot.calls and m2["interruptions"] == 0 and m2["task_success"]
     assert m2["per_skill"]["sprinkle_pepper"] == {"ok": 1, "n": 1, "origin": "learned"}
     assert m2["time_ratio"] > m["time_ratio"]

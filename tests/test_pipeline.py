@@ -75,6 +75,7 @@ def test_sim_robot_learns_a_skill(workspace: KitchenPretrainConfig, tmp_path: Pa
     assert robot.env.kitchen.progress.butter.mean() >= 0.8
     trained = robot.learn_skill("butter_the_bread", "spread some butter on the bread", demos.paths)
     assert trained.ok, trained.error
+    assert len(trained.losses) == 3  # the loss curve, for the session view
     entries = {s.name: s for s in robot.known_skills()}
     assert entries["butter_the_bread"].origin == "learned"
     assert entries["butter_the_bread"].description == "spread some butter on the bread"

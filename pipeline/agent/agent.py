@@ -79,8 +79,9 @@ class DialogueAgent:
         ok = getattr(res, "ok", getattr(res, "success", None))
         if isinstance(res, DemoResult):
             ok = res.n_ok > 0
+        extra = {"losses": [round(x, 5) for x in res.losses]} if getattr(res, "losses", None) else {}
         self.log.write("stage_end", stage=stage, ok=ok, seconds=getattr(res, "seconds", 0.0),
-                       error=getattr(res, "error", ""), **info)
+                       error=getattr(res, "error", ""), **extra, **info)
         return res
 
     # --- session ---------------------------------------------------------------------------------
@@ -112,6 +113,11 @@ class DialogueAgent:
                 elif recipe := self.memory.recipe(task):
                     steps, source = recipe, "memory"
                     self.say(f"I remember how to make a {task}.")
+                    if self.kind == "colada" and all(self.matcher.lookup(s).match for s in steps):
+                        # Known recipe, every step a known skill: nothing to ask the user.
+                        self.say(self._plan_text(task, steps) + " I know every step, so I will start.")
+                        self._plan_agreed(task, steps, source)
+                        return task, steps
                 else:
                     steps = None
                     prompt, kind = f"I don't know how to make a {task} yet. What are the steps?", "steps"

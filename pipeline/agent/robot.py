@@ -41,6 +41,7 @@ class TrainResult:
     ok: bool
     seconds: float = 0.0
     error: str = ""
+    losses: list[float] = field(default_factory=list)  # training loss per step (the session view plots it)
 
 
 @dataclass(frozen=True)
