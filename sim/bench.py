@@ -78,7 +78,7 @@ def measure_speed(steps: int, image_size: int) -> dict[str, float]:
 
 def bench_sim(config: BenchSimConfig = BenchSimConfig(), console: Console | None = None) -> dict:
     """Print the per-skill expert success table and the speed table; return the figures."""
-    console = console or Console()
+    console = console or Console(width=max(Console().width, 120))
     jobs = [(skill, config.episodes) for skill in SKILLS]
     success: dict[str, list[bool]] = {}
     steps: dict[str, list[int]] = {}
