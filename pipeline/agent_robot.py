@@ -17,11 +17,11 @@ import numpy as np
 
 from pipeline.agent.robot import DemoResult, ExecResult, SkillEntry, TrainResult
 from pipeline.convert import ConvertConfig, convert
-from pipeline.evaluate import PolicyController, rollout
+from pipeline.evaluate import PolicyController
 from pipeline.skill_library import SkillLibrary
 from pipeline.train import FinetuneConfig, finetune
 from recorders.session import RecordingSession
-from recorders.sources import ScriptedExpertSource
+from recorders.sources import ScriptedExpertSource, Source
 from sim.env import KitchenEnv
 from sim.experts import make_expert
 from sim.skills import SKILLS
@@ -73,6 +73,24 @@ class _Demonstrator(ScriptedExpertSource):
 
     def reset(self, kitchen, skill: str, seed: int) -> None:
         super().reset(kitchen, self.kitchen_skill, seed)
+
+
+class _PolicySource(Source):
+    """The learned policy as the recorder's source: every execution is an MCAP episode too."""
+
+    device = "policy"
+
+    def __init__(self, controller: PolicyController, skill_name: str, on_step=None):
+        self.controller, self.skill_name, self.on_step = controller, skill_name, on_step
+
+    def reset(self, kitchen, skill: str, seed: int) -> None:
+        self.controller.reset(self.skill_name)
+
+    def act(self, observation: dict) -> np.ndarray:
+        action = self.controller.act(observation)
+        if self.on_step is not None:
+            self.on_step(self.skill_name, observation, action, {})
+        return action
 
 
 class SimRobot:
@@ -128,25 +146,17 @@ class SimRobot:
 
     # ----------------------------------------------------------------------------------- acting
     def execute(self, skill_name: str) -> ExecResult:
+        """Run the skill with its adapter in the task's scene, recorded to
+        `recordings_dir/_executions/<skill>/` (the session view shows it)."""
         controller = self._policy()
         kitchen_skill = self._kitchen_skill(skill_name, self.library.skill_info(skill_name).description)
-        hook = self.config.on_step
-        on_step = (lambda obs, action, info: hook(skill_name, obs, action, info)) if hook else None
+        out = Path(self.config.recordings_dir) / "_executions" / skill_name
+        session = RecordingSession(skill_name, out, env=_LiveScene(self.env, kitchen_skill))
         t0 = self.env.kitchen.time
-        self.env.begin_skill(kitchen_skill)
-        controller.reset(skill_name)
-        ok = False
-        limit = self.config.execute_timeout_steps or self.env.skill.max_steps
-        obs = self.env._observation()
-        for _ in range(limit):
-            action = controller.act(obs)
-            obs, _, terminated, _, info = self.env.step(action)
-            if on_step:
-                on_step(obs, action, info)
-            if terminated:
-                ok = True
-                break
-        return ExecResult(ok, self.env.kitchen.time - t0)
+        result = session.record_episode(_PolicySource(controller, skill_name, self.config.on_step),
+                                        seed=self.config.seed, max_steps=self.config.execute_timeout_steps,
+                                        notes="executed by the policy")
+        return ExecResult(bool(result.success), self.env.kitchen.time - t0, recording=result.path)
 
     def human_perform(self, description: str) -> ExecResult:
         skill = self._kitchen_skill("", description)

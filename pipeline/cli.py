@@ -71,7 +71,9 @@ def _cmd_pull(args: argparse.Namespace) -> None:
 def _cmd_pretrain(args: argparse.Namespace) -> None:
     from pipeline.pretrain import KitchenPretrainConfig, run_pretrain
 
-    cfg = KitchenPretrainConfig(steps=args.steps, vision=args.vision, device=args.device)
+    cfg = KitchenPretrainConfig(vision=args.vision, device=args.device)
+    if args.steps is not None:
+        cfg.steps = args.steps
     if args.skills:
         cfg.skills = tuple(args.skills.replace(",", " ").split())
     if args.policy == "act":
@@ -242,7 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("pretrain", _cmd_pretrain, "record, convert and pretrain the shared base on the pretraining skills")
     p.add_argument("--skills", default="", help="comma or space separated [the 8 pretraining skills]")
-    p.add_argument("--steps", type=int, default=5000)
+    p.add_argument("--steps", type=int, default=None, help="optimiser steps [KitchenPretrainConfig.steps]")
     p.add_argument("--vision", action="store_true", help="the GPU configuration: three cameras")
     policy_args(p)
     p = add("finetune", _cmd_finetune, "learn a new skill's adapter from datasets/<skill> and register it")

@@ -50,7 +50,7 @@ class KitchenPretrainConfig:
     recordings_dir: Path = Path("recordings")
     datasets_dir: Path = Path("datasets")
     library: Path = Path("skills")
-    steps: int = 5000
+    steps: int = 10000
     batch_size: int = 32
     vision: bool = False
     """True: the GPU configuration (three cameras); False: the CPU state configuration."""

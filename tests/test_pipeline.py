@@ -67,6 +67,7 @@ def test_sim_robot_learns_a_skill(workspace: KitchenPretrainConfig, tmp_path: Pa
     robot.reset_scene("lettuce_sandwich_with_butter")
     result = robot.execute("place_bread")
     assert result.success is False and result.seconds == pytest.approx(20 / 20)
+    assert result.recording is not None and result.recording.suffix == ".mcap"
     robot.reset_scene("lettuce_sandwich_with_butter")
     assert robot.human_perform("put the bread on the plate").success
     demos = robot.record_demos("butter_the_bread", "spread some butter on the bread", 2)

@@ -80,6 +80,8 @@ class DialogueAgent:
         if isinstance(res, DemoResult):
             ok = res.n_ok > 0
         extra = {"losses": [round(x, 5) for x in res.losses]} if getattr(res, "losses", None) else {}
+        if getattr(res, "recording", None):
+            extra["recording"] = str(res.recording)
         self.log.write("stage_end", stage=stage, ok=ok, seconds=getattr(res, "seconds", 0.0),
                        error=getattr(res, "error", ""), **extra, **info)
         return res

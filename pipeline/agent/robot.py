@@ -51,6 +51,7 @@ class ExecResult:
     success: bool
     seconds: float = 0.0
     error: str = ""
+    recording: Path | None = None  # the run as an MCAP episode, when the robot records it
 
 
 @runtime_checkable
