@@ -22,6 +22,8 @@ import os
 import shutil
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -104,6 +106,18 @@ class SkillLibrary:
         self.root.mkdir(parents=True, exist_ok=True)
         return Path(tempfile.mkdtemp(prefix=f"{TMP_PREFIX}{name}-{os.getpid()}-", dir=self.root))
 
+    @contextmanager
+    def _staged(self, name: str, final: Path) -> Iterator[Path]:
+        """A temporary folder to write `name` into: swapped in for `final` when the block succeeds,
+        removed when it fails (so nothing is ever half-written)."""
+        tmp = self._new_tmp_dir(name)
+        try:
+            yield tmp
+            self._commit(tmp, final)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+
     def _clean_stale_tmp(self) -> None:
         """Remove temporary folders left by processes that died mid-write (caller holds the lock)."""
         for p in self.root.glob(f"{TMP_PREFIX}*"):
@@ -166,8 +180,7 @@ class SkillLibrary:
                         f"{self.list_skills()}; refusing to replace it with base {base_hash[:12]}. "
                         "Use a new library folder for a new base."
                     )
-            tmp = self._new_tmp_dir(BASE_DIR)
-            try:
+            with self._staged(BASE_DIR, self.base_dir) as tmp:
                 config = copy.deepcopy(policy.config)
                 config.skills = {}
                 config._save_pretrained(tmp)
@@ -177,10 +190,6 @@ class SkillLibrary:
                 meta = {"base_hash": base_hash, "created": _now(), "policy_type": config.type,
                         "format_version": FORMAT_VERSION, **(info or {})}
                 (tmp / BASE_META).write_text(json.dumps(meta, indent=2))
-                self._commit(tmp, self.base_dir)
-            except BaseException:
-                shutil.rmtree(tmp, ignore_errors=True)
-                raise
         return base_hash
 
     def load_base(self, device: str = "cpu") -> tuple[ActLoraPolicy, Any, Any]:
@@ -256,8 +265,7 @@ class SkillLibrary:
                     f"Adapter {skill!r} was trained on base {policy_hash[:12]} but the library {self.root} "
                     f"has base {base_hash[:12]}; refusing to register it."
                 )
-            tmp = self._new_tmp_dir(skill)
-            try:
+            with self._staged(skill, self.skill_dir(skill)) as tmp:
                 save_file(adapter_sd, str(tmp / ADAPTER_WEIGHTS), metadata={"base_hash": base_hash})
                 lora = LoraConfig(
                     r=policy.config.lora_r, lora_alpha=policy.config.lora_alpha, lora_dropout=0.0,
@@ -273,10 +281,6 @@ class SkillLibrary:
                              "bytes": (tmp / ADAPTER_WEIGHTS).stat().st_size},
                 )
                 (tmp / SKILL_META).write_text(json.dumps(info.__dict__, indent=2))
-                self._commit(tmp, self.skill_dir(skill))
-            except BaseException:
-                shutil.rmtree(tmp, ignore_errors=True)
-                raise
         return info
 
     def record_evaluation(self, skill: str, results: dict[str, Any]) -> SkillInfo:
@@ -401,17 +405,12 @@ class SkillLibrary:
                 load_file(str(local / ADAPTER_WEIGHTS))
             except (SafetensorError, OSError) as err:
                 raise SkillLibraryError(f"Adapter from {repo_id} is corrupt: {err}") from None
-            tmp = self._new_tmp_dir(name)
-            try:
+            with self._staged(name, self.skill_dir(name)) as tmp:
                 for f in (ADAPTER_WEIGHTS, ADAPTER_CONFIG):
                     shutil.copy2(local / f, tmp / f)
                 remote.skill = name
                 remote.training = {**remote.training, "pulled_from": repo_id, "pulled": _now()}
                 (tmp / SKILL_META).write_text(json.dumps(remote.__dict__, indent=2))
-                self._commit(tmp, self.skill_dir(name))
-            except BaseException:
-                shutil.rmtree(tmp, ignore_errors=True)
-                raise
         return remote
 
 
