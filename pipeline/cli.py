@@ -71,22 +71,13 @@ def _cmd_pull(args: argparse.Namespace) -> None:
 def _cmd_pretrain(args: argparse.Namespace) -> None:
     from pipeline.pretrain import KitchenPretrainConfig, run_pretrain
 
-    cfg = KitchenPretrainConfig(vision=args.vision, device=args.device)
+    cfg = KitchenPretrainConfig(vision=args.vision, device=args.device, policy_type=args.policy,
+                                act_dir=args.act_dir)
     if args.steps is not None:
         cfg.steps = args.steps
     if args.skills:
         cfg.skills = tuple(args.skills.replace(",", " ").split())
-    if args.policy == "act":
-        from pipeline.train import PretrainConfig, pretrain
-        from pipeline.pretrain import STATE_KEYS, STATE_POLICY, VISION_POLICY
-
-        roots = [cfg.datasets_dir / s for s in cfg.skills]
-        pretrain(PretrainConfig(dataset_roots=roots, policy_type="act", output_dir=args.act_dir,
-                                policy=VISION_POLICY if cfg.vision else STATE_POLICY, steps=cfg.steps,
-                                batch_size=cfg.batch_size, device=cfg.device,
-                                observation_keys=None if cfg.vision else STATE_KEYS))
-    else:
-        run_pretrain(cfg)
+    run_pretrain(cfg)
 
 
 def _cmd_finetune(args: argparse.Namespace) -> None:
@@ -163,7 +154,8 @@ def _cmd_agent_calibrate(args: argparse.Namespace) -> None:
 def _viewer(args: argparse.Namespace):
     from viz.output import ViewerConfig
 
-    return ViewerConfig(save=args.save, spawn=args.spawn, serve=args.serve, web_port=args.web_port)
+    return ViewerConfig(save=args.save, spawn=args.spawn, serve=args.serve, web_port=args.web_port,
+                        grpc_port=args.grpc_port)
 
 
 def _cmd_viz(args: argparse.Namespace) -> None:
@@ -176,8 +168,9 @@ def _cmd_viz(args: argparse.Namespace) -> None:
     elif args.view == "rollout":
         from viz.rollout import RolloutViewConfig
 
-        views.view_rollout(RolloutViewConfig(args.target, str(args.library), args.seed, args.max_steps,
-                                             not args.no_demo), _viewer(args))
+        library = {"library": str(args.library)} if args.library else {}  # default: the shipped library
+        views.view_rollout(RolloutViewConfig(args.target, seed=args.seed, max_steps=args.max_steps,
+                                             demo=not args.no_demo, **library), _viewer(args))
     else:
         views.view_session(args.target, None, _viewer(args))
 
@@ -295,7 +288,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("target", help="skill (dataset, rollout), MCAP file (mcap) or session log (session)")
     p.add_argument("--episode", type=int, default=0)
     p.add_argument("--datasets-dir", default="datasets")
-    p.add_argument("--library", type=Path, default=Path("skills"))
+    p.add_argument("--library", type=Path, default=None,
+                   help="skill library of the rollout [policies/pretrained/kitchen, the shipped one]")
     p.add_argument("--seed", type=int, default=100_000)
     p.add_argument("--max-steps", type=int, default=None)
     p.add_argument("--no-demo", action="store_true", help="rollout only, without the scripted demonstration")
@@ -303,6 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spawn", action="store_true", help="open the native viewer (needs a display)")
     p.add_argument("--serve", action="store_true", help="serve the web viewer on 127.0.0.1")
     p.add_argument("--web-port", type=int, default=9090)
+    p.add_argument("--grpc-port", type=int, default=9876, help="the web viewer's data server port (--serve)")
     p = add("demo", _cmd_demo, "the main job: see README")
     p.add_argument("--output", default="outputs/demo")
     p.add_argument("--seed", type=int, default=0)

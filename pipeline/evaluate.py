@@ -136,23 +136,16 @@ def evaluate(controller: PolicyController, skill: str, episodes: int = 20, seed:
     return result
 
 
-def evaluate_library_skill(skill: str, library: str | Path = "skills", episodes: int = 20,
-                           seed: int = EVAL_SEED, record: bool = True, device: str = "cpu") -> EvalResult:
-    """Evaluate `skill` with its adapter from the skill library and store the result in its metadata."""
+def library_controller(library: str | Path, skill: str, device: str = "cpu") -> PolicyController:
+    """The skill library's base with `skill`'s adapter active."""
     from pipeline.skill_library import SkillLibrary
 
-    lib = SkillLibrary(library)
-    policy, pre, post = lib.load_policy([skill], device=device)
-    result = evaluate(PolicyController(policy, pre, post, skill), skill, episodes, seed)
-    if record:
-        lib.record_evaluation(skill, result.as_dict())
-    print(f"eval: {result.summary()} in {result.seconds:.0f} s")
-    return result
+    policy, pre, post = SkillLibrary(library).load_policy([skill], device=device)
+    return PolicyController(policy, pre, post, skill)
 
 
-def evaluate_checkpoint(checkpoint: str | Path, skill: str, episodes: int = 20, seed: int = EVAL_SEED,
-                        device: str = "cpu") -> EvalResult:
-    """Evaluate a stock LeRobot checkpoint (e.g. the full fine-tuning ACT baseline) on `skill`."""
+def checkpoint_controller(checkpoint: str | Path, skill: str, device: str = "cpu") -> PolicyController:
+    """A stock LeRobot ACT checkpoint (e.g. the full fine-tuning baseline) asked to perform `skill`."""
     from lerobot.policies.act.modeling_act import ACTPolicy
     from lerobot.policies.factory import make_pre_post_processors
 
@@ -162,7 +155,24 @@ def evaluate_checkpoint(checkpoint: str | Path, skill: str, episodes: int = 20, 
     policy = ACTPolicy.from_pretrained(checkpoint).to(device).eval()
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint),
                                          preprocessor_overrides={"device_processor": {"device": device}})
-    result = evaluate(PolicyController(policy, pre, post, skill), skill, episodes, seed)
-    print(f"eval: {result.summary()} in {result.seconds:.0f} s ({checkpoint})")
+    return PolicyController(policy, pre, post, skill)
+
+
+def evaluate_library_skill(skill: str, library: str | Path = "skills", episodes: int = 20,
+                           seed: int = EVAL_SEED, record: bool = True, device: str = "cpu") -> EvalResult:
+    """Evaluate `skill` with its adapter from the skill library and store the result in its metadata."""
+    from pipeline.skill_library import SkillLibrary
+
+    result = evaluate(library_controller(library, skill, device), skill, episodes, seed)
+    if record:
+        SkillLibrary(library).record_evaluation(skill, result.as_dict())
+    print(f"eval: {result.summary()} in {result.seconds:.0f} s")
     return result
 
+
+def evaluate_checkpoint(checkpoint: str | Path, skill: str, episodes: int = 20, seed: int = EVAL_SEED,
+                        device: str = "cpu") -> EvalResult:
+    """Evaluate a stock LeRobot checkpoint (e.g. the full fine-tuning ACT baseline) on `skill`."""
+    result = evaluate(checkpoint_controller(checkpoint, skill, device), skill, episodes, seed)
+    print(f"eval: {result.summary()} in {result.seconds:.0f} s ({checkpoint})")
+    return result

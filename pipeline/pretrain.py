@@ -57,6 +57,10 @@ class KitchenPretrainConfig:
     device: str = "cpu"
     policy: dict[str, Any] = field(default_factory=dict)
     """Extra overrides of the policy configuration."""
+    policy_type: str = "act_lora"
+    """"act_lora" (the shared base + one adapter per skill, into `library`) or "act" (the stock ACT
+    baseline, one policy for every skill, into `act_dir`)."""
+    act_dir: Path = Path("outputs/act/base")
 
 
 def _recordings(skill: str, cfg: KitchenPretrainConfig) -> Path:
@@ -77,10 +81,11 @@ def run_pretrain(cfg: KitchenPretrainConfig = KitchenPretrainConfig()) -> TrainR
         roots.append(root)
     policy = {**(VISION_POLICY if cfg.vision else STATE_POLICY), **cfg.policy}
     train_cfg = PretrainConfig(dataset_roots=roots, library=cfg.library, policy=policy, steps=cfg.steps,
-                               batch_size=cfg.batch_size, device=cfg.device,
-                               observation_keys=None if cfg.vision else STATE_KEYS)
+                               batch_size=cfg.batch_size, device=cfg.device, policy_type=cfg.policy_type,
+                               output_dir=cfg.act_dir, observation_keys=None if cfg.vision else STATE_KEYS)
     result = pretrain(train_cfg)
-    write_manifest(cfg)
+    if cfg.policy_type == "act_lora":
+        write_manifest(cfg)
     return result
 
 
