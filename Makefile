@@ -9,7 +9,7 @@ export PYOPENGL_PLATFORM ?= egl
 PYTHON312 ?= $(shell for p in python3.12 $$(pyenv root 2>/dev/null)/versions/3.12*/bin/python3.12 $$HOME/.pyenv/versions/3.12*/bin/python3.12; do \
   $$p -c 'import sys; sys.exit(sys.version_info[:2] != (3, 12))' >/dev/null 2>&1 && { echo $$p; break; }; done)
 
-.PHONY: help install test demo bench-sim record convert recover push pull bench-data pretrain finetune eval push-skill pull-skill bench-policy chat study agent-calibrate viz viz-mcap
+.PHONY: help install test demo bench-sim record convert recover push pull bench-data pretrain finetune eval push-skill pull-skill bench-policy bench-skill chat study agent-calibrate viz viz-mcap
 POLICY ?= act_lora
 help:
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -65,6 +65,9 @@ pull-skill: ## fetch an adapter from the Hub: make pull-skill REPO=user/name [SK
 
 bench-policy: ## ACT-LoRA vs stock ACT: latency, switch time, adapter size, fine-tune speed
 	HF_HUB_OFFLINE=1 $(BIN)/python -m pipeline.bench_policy
+
+bench-skill: ## success before/after learning 2 new skills, ACT-LoRA vs full-fine-tune ACT [GPU=1: the camera config]
+	HF_HUB_OFFLINE=1 $(BIN)/python -m pipeline.bench_skill $(if $(GPU),--gpu)
 
 chat: ## talk with the robot in the kitchen [SCRIPT=file.yaml]
 	HF_HUB_OFFLINE=1 $(BIN)/colada chat $(if $(SCRIPT),--script $(SCRIPT))

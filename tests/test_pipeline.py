@@ -83,3 +83,36 @@ def test_sim_robot_learns_a_skill(workspace: KitchenPretrainConfig, tmp_path: Pa
     assert robot.execute("butter_the_bread").seconds > 0
     assert robot.task_success("lettuce_sandwich_with_butter") is False
     assert robot.task_success("a sandwich nobody defined") is None
+
+
+def test_bench_skill_table(workspace: KitchenPretrainConfig, tmp_path: Path) -> None:
+    """`make bench-skill` on a tiny configuration: both policies pretrained on the same data, one new skill
+    learned from one demonstration, every cell from real rollouts; ACT-LoRA's base stays bitwise the same."""
+    import json
+
+    from pipeline.bench_skill import BenchSkillConfig, bench_skill
+
+    cfg = BenchSkillConfig(out_dir=tmp_path / "bench", pretrain=workspace, lora_base=workspace.library,
+                           new_skills=("apply_butter",), demos=1, finetune_steps=2, rollouts=1, workers=1)
+    report = bench_skill(cfg)
+    assert report["base_unchanged"] is True
+    assert set(report["success"]) == {"place_bread", "place_cheese", "apply_butter"}
+    for skill, row in report["success"].items():
+        new = skill == "apply_butter"
+        assert (row["act_lora_before"] is None) == new and (row["act_before"] is None) == new
+        assert len(row["act_lora_after"]) == 1 and len(row["act_after"]) == 1
+    assert set(report["finetune_seconds"]) == {"act_lora apply_butter", "act apply_butter"}
+    assert json.loads((cfg.out_dir / "bench_skill.json").read_text())["success"] == report["success"]
+    assert (cfg.out_dir / "act_base" / "config.json").is_file()  # the stock ACT baseline, pretrained here
+    assert (cfg.out_dir / "act_after_apply_butter" / "model.safetensors").is_file()
+
+
+def test_bench_skill_refuses_a_base_pretrained_differently(workspace: KitchenPretrainConfig, tmp_path: Path) -> None:
+    import dataclasses
+
+    from pipeline.bench_skill import BenchSkillConfig, bench_skill
+
+    cfg = BenchSkillConfig(out_dir=tmp_path / "bench", pretrain=dataclasses.replace(workspace, steps=5),
+                           lora_base=workspace.library, rollouts=1, workers=1)
+    with pytest.raises(ValueError, match=r"pretrained with a different configuration \(steps\)"):
+        bench_skill(cfg)
