@@ -57,10 +57,12 @@ class BenchSkillConfig:
     @classmethod
     def gpu(cls) -> BenchSkillConfig:
         """The paper-sized visuomotor configuration: three cameras, both bases pretrained on CUDA."""
-        return cls(out_dir=Path("outputs/bench_skill_gpu"),
+        out = Path("outputs/bench_skill_gpu")
+        return cls(out_dir=out, lora_base=None, workers=8,
                    pretrain=KitchenPretrainConfig(vision=True, device="cuda", steps=30000, episodes=50,
-                                                  library=Path("outputs/bench_skill_gpu/act_lora_base")),
-                   lora_base=None, workers=4)
+                                                  recordings_dir=out / "pretrain_recordings",
+                                                  datasets_dir=out / "pretrain_datasets",
+                                                  library=out / "act_lora_base"))
 
 
 def _one_thread() -> None:
