@@ -7,22 +7,31 @@ the first time every feature has a message to the last time every feature still 
 
 Writing is all-or-nothing: a new dataset is built in a temporary folder beside the target and renamed
 into place; appending copies the existing dataset, resumes it there and swaps the folders at the end.
+
+Video datasets are written with LeRobot's ``add_frame``/``save_episode`` (streaming encoder). PNG datasets
+go through :mod:`pipeline.lerobot_writer` (LeRobot's metadata and statistics code, whole episodes at once):
+each episode's images are PNG-encoded in a pool of worker processes while the next file is read, and
+cameras recorded as 8-bit RGB PNG keep their bytes as they are.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing
 import shutil
 import tempfile
 import time
+import warnings
 from collections.abc import Iterable, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from pipeline.mcap_io import (
+    COMPRESSED_IMAGE_SCHEMAS,
     IMAGE_SCHEMAS,
     JOINT_STATE_SCHEMAS,
     McapInputError,
@@ -33,7 +42,8 @@ from pipeline.mcap_io import (
     json_vector,
     read_recording,
 )
-from pipeline.topic_map import TopicMap, load_topic_map
+from pipeline.lerobot_writer import LEROBOT_PNG_LEVEL, PngEpisodeWriter, encode_png, image_stats, is_rgb8_png
+from pipeline.topic_map import IMAGE_PREFIX, TopicMap, load_topic_map
 from recorders.mcap_writer import META_EPISODE, META_OUTCOME
 from recorders.session import check_skill
 
@@ -63,7 +73,9 @@ class ConvertConfig:
     task: str | None = None  # task text [the skill's description from sim.skills, else the recording's]
     repo_id: str | None = None  # dataset repo id stored in metadata [colada/<skill>]
     robot_type: str | None = None  # [topic map's, else the recording's robot]
-    image_writer_threads: int = 2  # LeRobot's async PNG writers (about 25% faster on 2 cores than none)
+    workers: int = 2  # PNG datasets: processes encoding images while the next file is read (0: in this one)
+    png_compress_level: int = LEROBOT_PNG_LEVEL  # PNG datasets: zlib level [LeRobot's 6; 1 is ~2x faster, ~25% larger]
+    image_writer_threads: int = 2  # video datasets without streaming: LeRobot's async frame writers
     streaming_encoding: bool = True  # video: encode while frames are added, no PNG round trip (~2.4x faster)
 
 
@@ -78,6 +90,10 @@ class EpisodeFrames:
     info: dict[str, str]  # colada.episode metadata (may be empty for foreign files)
     success: bool | None
     sha256: str
+    # PNG datasets: image key -> PNG bytes per frame (kept from 8-bit RGB PNG recordings, else encoded, or the
+    # pool's pending result) and statistics; the raw frames leave ``frames`` once these are made.
+    png: dict[str, list[bytes] | Future] = field(default_factory=dict)
+    image_stats: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
 
     @property
     def length(self) -> int:
@@ -174,16 +190,20 @@ def load_episode(
 
     frames: dict[str, np.ndarray] = {}
     names: dict[str, list[str]] = {}
+    png: dict[str, list[bytes]] = {}
     for key, src in topic_map.features.items():
         try:
-            frames[key], entry_names = _extract(rec.topics[src.topic], src, selected[key], key)
+            frames[key], entry_names, encoded = _extract(rec.topics[src.topic], src, selected[key], key)
         except Exception as exc:  # noqa: BLE001 - any decode failure is this file's problem, reported as such
             raise McapInputError(path, f"topic {src.topic} ({key}): cannot read messages: {exc}") from exc
         if entry_names is not None:
             names[key] = entry_names
+        if encoded is not None:
+            png[key] = encoded
     _check_image_sizes(path, frames, topic_map)
     outcome = rec.metadata.get(META_OUTCOME, {})
-    return EpisodeFrames(path, fps, frames, names, info, _parse_success(outcome.get("success")), _file_sha256(path))
+    return EpisodeFrames(path, fps, frames, names, info, _parse_success(outcome.get("success")), _file_sha256(path),
+                         png=png)
 
 
 def _check_topics(rec: Recording, topic_map: TopicMap) -> None:
@@ -210,15 +230,23 @@ def _check_topics(rec: Recording, topic_map: TopicMap) -> None:
             )
 
 
-def _extract(td, src, idx: np.ndarray, key: str) -> tuple[np.ndarray, list[str] | None]:
-    """Decode only the messages the grid uses (each once) and stack them."""
+def _extract(td, src, idx: np.ndarray, key: str) -> tuple[np.ndarray, list[str] | None, list[bytes] | None]:
+    """Decode only the messages the grid uses (each once) and stack them; for images also the PNG bytes per
+    frame when every message used is an 8-bit RGB PNG (else None)."""
     cache: dict[int, tuple[list[str] | None, np.ndarray]] = {}
+    encoded: dict[int, bytes] | None = {} if td.schema_name in COMPRESSED_IMAGE_SCHEMAS else None
     for i in np.unique(idx):
         msg = td.decode(int(i))
         if src.is_image:
             if td.schema_name not in IMAGE_SCHEMAS:
                 raise ValueError(f"schema {td.schema_name} is not an image schema")
             cache[int(i)] = (None, image_array(msg, td.schema_name))
+            if encoded is not None:
+                data = bytes(msg.data)
+                if is_rgb8_png(data):
+                    encoded[int(i)] = data
+                else:
+                    encoded = None
         elif td.schema_name in JOINT_STATE_SCHEMAS:
             cache[int(i)] = joint_vector(msg, td.schema_name, src.field, list(src.names) if src.names else None)
         else:
@@ -233,7 +261,7 @@ def _extract(td, src, idx: np.ndarray, key: str) -> tuple[np.ndarray, list[str] 
     entry_names = None if src.is_image else (cache[int(idx[0])][0] or [f"{key}_{j}" for j in range(arr.shape[1])])
     if entry_names is not None and len(entry_names) != arr.shape[1]:
         raise ValueError(f"{len(entry_names)} names for {arr.shape[1]} values")
-    return arr, entry_names
+    return arr, entry_names, None if encoded is None else [encoded[int(i)] for i in idx]
 
 
 def _check_image_sizes(path: Path, frames: dict[str, np.ndarray], topic_map: TopicMap) -> None:
@@ -247,7 +275,7 @@ def dataset_features(ep: EpisodeFrames, video: bool) -> dict[str, dict]:
     """LeRobot feature spec for an episode's arrays."""
     feats: dict[str, dict] = {}
     for key, arr in ep.frames.items():
-        if key.startswith("observation.images."):
+        if key.startswith(IMAGE_PREFIX):
             feats[key] = {"dtype": "video" if video else "image", "shape": tuple(arr.shape[1:]),
                           "names": ["height", "width", "channels"]}
         else:
@@ -307,6 +335,9 @@ def convert(
     ``skip_invalid``; already converted files (same sha256) are skipped."""
     cfg = config or ConvertConfig()
     check_skill(skill)
+    if cfg.workers < 0 or not 0 <= cfg.png_compress_level <= 9:
+        raise ValueError(f"workers must be >= 0 and png_compress_level 0..9 (zlib), got {cfg.workers} and "
+                         f"{cfg.png_compress_level}")
     t_start = time.perf_counter()
     topic_map = load_topic_map(cfg.topic_map)
     datasets_dir = Path(cfg.datasets_dir)
@@ -317,38 +348,78 @@ def convert(
         raise ConversionError(f"no MCAP recordings found in {recordings}")
     known = {e["sha256"] for e in read_episode_log(target)}
 
-    episodes: list[EpisodeFrames] = []
-    for path in files:
-        try:
-            ep = load_episode(path, topic_map, cfg.fps, cfg.max_age_s)
-        except McapInputError as exc:
-            report.rejected.append((path, exc.problem))
-            print(f"  rejected {path}: {exc.problem}")
-            continue
-        if ep.sha256 in known:
-            report.skipped.append((path, "already in the dataset"))
-            continue
-        if cfg.only_success and ep.success is not True:
-            report.skipped.append((path, f"success={ep.success}"))
-            continue
-        episodes.append(ep)
-    if report.rejected and not cfg.skip_invalid:
-        listing = "; ".join(f"{p}: {why}" for p, why in report.rejected)
-        raise ConversionError(f"{len(report.rejected)} bad recording(s), nothing written: {listing}", report.rejected)
-    if episodes:
-        fps_set = {ep.fps for ep in episodes}
-        if len(fps_set) > 1:
-            raise ConversionError(f"episodes have different fps {sorted(fps_set)}; pass fps= to resample all alike")
-        features = dataset_features(episodes[0], cfg.video)
-        for ep in episodes[1:]:
-            why = _same_features(features, dataset_features(ep, cfg.video))
-            if why:
-                raise ConversionError(f"{ep.path}: does not match {episodes[0].path}: {why}")
-        _write(skill, target, episodes, features, topic_map, cfg, report)
+    from tqdm import tqdm
+
+    episodes: list[tuple[EpisodeFrames, dict]] = []  # (episode, its LeRobot features)
+    pool: ProcessPoolExecutor | None = None
+    try:
+        for path in tqdm(files, desc=f"read {skill}", unit="file", leave=False):
+            try:
+                ep = load_episode(path, topic_map, cfg.fps, cfg.max_age_s)
+            except McapInputError as exc:
+                report.rejected.append((path, exc.problem))
+                print(f"  rejected {path}: {exc.problem}")
+                continue
+            if ep.sha256 in known:
+                report.skipped.append((path, "already in the dataset"))
+                continue
+            if cfg.only_success and ep.success is not True:
+                report.skipped.append((path, f"success={ep.success}"))
+                continue
+            features = dataset_features(ep, cfg.video)
+            if not cfg.video:
+                if pool is None and cfg.workers > 0 and len(ep.png) < len(topic_map.image_keys):
+                    pool = _png_pool(cfg.workers)
+                _stage_png(ep, pool, cfg.png_compress_level)
+            episodes.append((ep, features))
+        if report.rejected and not cfg.skip_invalid:
+            listing = "; ".join(f"{p}: {why}" for p, why in report.rejected)
+            raise ConversionError(f"{len(report.rejected)} bad recording(s), nothing written: {listing}",
+                                  report.rejected)
+        if episodes:
+            first, features = episodes[0]
+            fps_set = {ep.fps for ep, _ in episodes}
+            if len(fps_set) > 1:
+                raise ConversionError(f"episodes have different fps {sorted(fps_set)}; pass fps= to resample all alike")
+            for ep, feats in episodes[1:]:
+                why = _same_features(features, feats)
+                if why:
+                    raise ConversionError(f"{ep.path}: does not match {first.path}: {why}")
+            _write(skill, target, [ep for ep, _ in episodes], features, topic_map, cfg, report)
+    finally:
+        if pool is not None:  # every result is in by now (or no longer wanted): let the workers exit alone
+            pool.shutdown(wait=False, cancel_futures=True)
     report.seconds = time.perf_counter() - t_start
-    report.fps = episodes[0].fps if episodes else 0
+    report.fps = episodes[0][0].fps if episodes else 0
     print(report.summary())
     return report
+
+
+def _png_pool(workers: int) -> ProcessPoolExecutor:
+    """Processes for PNG encoding, forked now so that they inherit this process's imports (a spawned worker
+    would first spend about a second importing).
+
+    Python 3.12 warns when a process with threads forks (importing torch starts some, so does tqdm): a
+    child could inherit a lock another thread held. These children only run ``encode_png`` (PIL and zlib
+    on the arrays they are sent), which takes none of those locks; LeRobot's own process pools (video
+    encoding) fork the same way.
+    """
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork"))
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", r"This process .* is multi-threaded", DeprecationWarning)
+        pool.submit(int)  # a fork pool forks all its workers on the first submit
+    return pool
+
+
+def _stage_png(ep: EpisodeFrames, pool: ProcessPoolExecutor | None, compress_level: int) -> None:
+    """PNG datasets: image statistics now and PNG bytes (kept from the recording, else encoded in ``pool``
+    while the next file is read), then drop the raw frames so that many episodes fit in memory."""
+    for key in [k for k in ep.frames if k.startswith(IMAGE_PREFIX)]:
+        frames = ep.frames.pop(key)
+        ep.image_stats[key] = image_stats(frames)
+        if key in ep.png:
+            continue
+        ep.png[key] = pool.submit(encode_png, frames, compress_level) if pool else encode_png(frames, compress_level)
 
 
 def _write(
@@ -356,7 +427,8 @@ def _write(
     cfg: ConvertConfig, report: ConvertReport,
 ) -> None:
     """Build the dataset in a temp folder beside ``target`` and swap it in only when complete."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset  # heavy import, only when writing
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata  # heavy imports, only when writing
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from tqdm import tqdm
 
     from pipeline.dataset_card import write_card
@@ -368,29 +440,39 @@ def _write(
         repo_id = cfg.repo_id or f"colada/{skill}"
         if target.exists():
             shutil.copytree(target, work)
-            ds = LeRobotDataset.resume(repo_id, root=work, image_writer_threads=cfg.image_writer_threads,
-                                       streaming_encoding=cfg.streaming_encoding)
-            why = _same_features(ds.meta.features, features)
-            if why is None and ds.meta.fps != episodes[0].fps:
-                why = f"fps {episodes[0].fps} here, {ds.meta.fps} in the dataset"
+            meta = LeRobotDatasetMetadata(repo_id, root=work)
+            why = _same_features(meta.features, features)
+            if why is None and meta.fps != episodes[0].fps:
+                why = f"fps {episodes[0].fps} here, {meta.fps} in the dataset"
             if why:
                 raise ConversionError(f"cannot append to {target}: {why}")
+            writer = (LeRobotDataset.resume(repo_id, root=work, image_writer_threads=cfg.image_writer_threads,
+                                            streaming_encoding=cfg.streaming_encoding)
+                      if cfg.video else PngEpisodeWriter(meta))
         else:
             robot_type = cfg.robot_type or topic_map.robot_type or episodes[0].info.get("robot") or None
-            ds = LeRobotDataset.create(repo_id, fps=episodes[0].fps, features=features, root=work,
-                                       robot_type=robot_type, use_videos=cfg.video,
-                                       image_writer_threads=cfg.image_writer_threads,
-                                       streaming_encoding=cfg.streaming_encoding)
+            writer = (LeRobotDataset.create(repo_id, fps=episodes[0].fps, features=features, root=work,
+                                            robot_type=robot_type, use_videos=True,
+                                            image_writer_threads=cfg.image_writer_threads,
+                                            streaming_encoding=cfg.streaming_encoding)
+                      if cfg.video else PngEpisodeWriter(LeRobotDatasetMetadata.create(
+                          repo_id, fps=episodes[0].fps, features=features, root=work, robot_type=robot_type,
+                          use_videos=False)))
         log = read_episode_log(work)
-        start_index = ds.meta.total_episodes
+        start_index = writer.meta.total_episodes
         try:
             for n, ep in enumerate(tqdm(episodes, desc=f"convert {skill}", unit="ep", leave=False)):
                 task = skill_task(skill, cfg.task, ep.info)
-                for t in range(ep.length):
-                    frame = {key: arr[t] for key, arr in ep.frames.items()}
-                    frame["task"] = task
-                    ds.add_frame(frame)
-                ds.save_episode()
+                if cfg.video:
+                    for t in range(ep.length):
+                        frame = {key: arr[t] for key, arr in ep.frames.items()}
+                        frame["task"] = task
+                        writer.add_frame(frame)
+                    writer.save_episode()
+                else:
+                    png = {k: v.result() if isinstance(v, Future) else v for k, v in ep.png.items()}
+                    writer.save_episode(ep.frames, png, ep.image_stats, task)
+                    ep.png.clear()
                 report.added.append(ep.path)
                 report.frames += ep.length
                 log.append({"episode_index": start_index + n, "source": ep.path.name, "sha256": ep.sha256,
@@ -398,7 +480,7 @@ def _write(
                             "seed": ep.info.get("seed", ""), "operator": ep.info.get("operator", ""),
                             "notes": ep.info.get("notes", ""), "frames": ep.length, "task": task})
         finally:
-            ds.finalize()
+            writer.finalize()
         (work / EPISODES_FILE).write_text("".join(json.dumps(e) + "\n" for e in log))
         write_card(work, skill)
         if target.exists():

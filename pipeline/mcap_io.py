@@ -216,7 +216,7 @@ def image_array(msg: Any, schema_name: str) -> np.ndarray:
         from PIL import Image
 
         with Image.open(io.BytesIO(bytes(msg.data))) as im:
-            return np.asarray(im.convert("RGB"))
+            return np.asarray(im if im.mode == "RGB" else im.convert("RGB"))
     h, w, step, enc = int(msg.height), int(msg.width), int(msg.step), str(msg.encoding).lower()
     channels = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8uc1": 1, "8uc3": 3}.get(enc)
     if channels is None:

@@ -107,6 +107,123 @@ def test_append_dedup_and_success_filter(tmp_path, video):
     assert np.abs(img - appended["images"]["front"][-1]).mean() < (6.0 if video else 0.5)
 
 
+def _lerobot_files(root: Path) -> dict[str, Path]:
+    return {str(p.relative_to(root)): p for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def _assert_stats_close(ref: dict, got: dict, key: str, where: str):
+    """Equal, except image statistics: exact ones here against LeRobot's float32 sums over ~10^6 pixels
+    (mean, std: off by up to ~3e-4 relative) and its 5000-bin histogram quantiles (within one bin)."""
+    for stat, value in ref.items():
+        tol = 0.0 if "images" not in key else {"std": 3e-4, "mean": 1e-4, "min": 1e-6, "max": 1e-6}.get(stat, 2.5e-4)
+        np.testing.assert_allclose(np.asarray(got[stat], float), np.asarray(value, float), rtol=1e-6 if tol == 0 else 0,
+                                   atol=tol, err_msg=f"{where}: {key}/{stat}")
+
+
+def test_png_writer_writes_what_lerobots_writer_writes(tmp_path):
+    """pipeline.lerobot_writer against LeRobot's add_frame/save_episode on the same episodes, with 1 MB data
+    files (so files roll over), two tasks and an append after finalize: the same files, equal tables (PNG
+    bytes included) and metadata; image statistics within LeRobot's own resolution."""
+    import pyarrow.parquet as pq
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+    from lerobot.datasets.io_utils import load_stats
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from pipeline.lerobot_writer import PngEpisodeWriter, encode_png, image_stats
+
+    rng = np.random.default_rng(0)
+    image = {"dtype": "image", "shape": (96, 96, 3), "names": ["height", "width", "channels"]}
+    features = {"observation.state": {"dtype": "float32", "shape": (3,), "names": ["a", "b", "c"]},
+                "action": {"dtype": "float32", "shape": (2,), "names": ["x", "y"]},
+                "observation.images.front": image, "observation.images.wrist": image}
+    episodes = []
+    for n, task in ((30, "stack"), (25, "wipe"), (20, "stack")):  # noise images: ~28 kB each as PNG
+        frames = {"observation.state": rng.normal(size=(n, 3)).astype(np.float32),
+                  "action": rng.normal(size=(n, 2)).astype(np.float32)}
+        for cam in ("front", "wrist"):
+            frames[f"observation.images.{cam}"] = rng.integers(0, 256, (n, 96, 96, 3), dtype=np.uint8)
+        episodes.append((frames, task))
+    common = {"fps": 10, "features": features, "robot_type": "arm"}
+
+    ref = LeRobotDataset.create("t/ref", root=tmp_path / "ref", use_videos=False, data_files_size_in_mb=1, **common)
+    for i, (frames, task) in enumerate(episodes):
+        if i == 2:  # append to the finalized dataset
+            ref.finalize()
+            ref = LeRobotDataset.resume("t/ref", root=tmp_path / "ref")
+        for t in range(len(frames["action"])):
+            ref.add_frame({**{k: v[t] for k, v in frames.items()}, "task": task})
+        ref.save_episode()
+    ref.finalize()
+
+    writer = PngEpisodeWriter(LeRobotDatasetMetadata.create("t/ref", root=tmp_path / "new", use_videos=False,
+                                                            data_files_size_in_mb=1, **common))
+    for i, (frames, task) in enumerate(episodes):
+        if i == 2:
+            writer.finalize()
+            writer = PngEpisodeWriter(LeRobotDatasetMetadata("t/ref", root=tmp_path / "new"))
+        images = {k: v for k, v in frames.items() if "images" in k}
+        png = {k: encode_png(v) for k, v in images.items()}
+        writer.save_episode({k: v for k, v in frames.items() if k not in images}, png,
+                            {k: image_stats(v) for k, v in images.items()}, task)
+    writer.finalize()
+
+    ref_files, new_files = _lerobot_files(tmp_path / "ref"), _lerobot_files(tmp_path / "new")
+    assert list(new_files) == list(ref_files)
+    assert sum(f.startswith("data/") for f in ref_files) == 3  # rolled over once, new file on append
+    for name, path in ref_files.items():
+        if name.startswith(("data/", "meta/tasks")):
+            assert pq.read_table(new_files[name]).equals(pq.read_table(path)), name
+        elif name.startswith("meta/episodes/"):
+            want, got = pq.read_table(path).to_pylist(), pq.read_table(new_files[name]).to_pylist()
+            assert [list(r) for r in got] == [list(r) for r in want], name  # same columns, same order
+            for w_row, g_row in zip(want, got, strict=True):
+                plain = [k for k in w_row if not k.startswith("stats/")]
+                assert {k: g_row[k] for k in plain} == {k: w_row[k] for k in plain}
+                for k in set(w_row) - set(plain):
+                    _assert_stats_close({"v": w_row[k]}, {"v": g_row[k]}, k, name)
+        elif name != "meta/stats.json":
+            assert new_files[name].read_bytes() == path.read_bytes(), name
+    ref_stats, new_stats = load_stats(tmp_path / "ref"), load_stats(tmp_path / "new")
+    assert ref_stats.keys() == new_stats.keys()
+    for key in ref_stats:
+        _assert_stats_close(ref_stats[key], new_stats[key], key, "stats.json")
+    ds = LeRobotDataset("t/ref", root=tmp_path / "new")
+    assert len(ds) == 75 and ds[74]["task"] == "stack" and ds[40]["task"] == "wipe"
+
+
+def test_png_recordings_keep_their_bytes_jpeg_becomes_png(tmp_path):
+    """8-bit RGB PNG in the MCAP goes into the dataset unchanged (not re-encoded at the configured level);
+    JPEG is decoded and stored as PNG."""
+    import io
+
+    import pyarrow.parquet as pq
+    from PIL import Image
+
+    from pipeline.lerobot_writer import PNG_SIGNATURE, encode_png
+
+    cfg = ConvertConfig(datasets_dir=tmp_path / "ds", video=False, png_compress_level=1, workers=0)
+    written = write_episode(tmp_path / "png" / "e.mcap", steps=8, image_format="png")
+    convert("place_bread", tmp_path / "png", cfg)
+    table = pq.read_table(tmp_path / "ds/place_bread/data/chunk-000/file-000.parquet")
+    stored = [im["bytes"] for im in table["observation.images.top"].to_pylist()]
+    recorded = []
+    for frame in written["images"]["top"]:  # what the recorder wrote (PIL's default PNG level)
+        buf = io.BytesIO()
+        Image.fromarray(frame).save(buf, format="PNG")
+        recorded.append(buf.getvalue())
+    assert stored == recorded and stored != encode_png(written["images"]["top"], 1)
+
+    write_episode(tmp_path / "jpeg" / "e.mcap", steps=8, image_format="jpeg")
+    convert("place_bread", tmp_path / "jpeg", ConvertConfig(datasets_dir=tmp_path / "ds2", video=False))
+    ds = _load(tmp_path / "ds2", "place_bread")
+    table = pq.read_table(tmp_path / "ds2/place_bread/data/chunk-000/file-000.parquet")
+    first = table["observation.images.front"][0].as_py()["bytes"]
+    assert first.startswith(PNG_SIGNATURE)
+    jpeg = load_episode(tmp_path / "jpeg" / "e.mcap", load_topic_map("colada")).frames["observation.images.front"][0]
+    img = (ds[0]["observation.images.front"].numpy().transpose(1, 2, 0) * 255).round().astype(np.uint8)
+    np.testing.assert_array_equal(img, jpeg)  # PNG stores the decoded JPEG exactly
+
+
 def test_episode_with_a_gap_is_rejected_with_reason(tmp_path):
     times = [int(k * 50e6) for k in range(10)] + [int(1e9 + k * 50e6) for k in range(10)]  # 0.55 s hole
     path = tmp_path / "gap.mcap"
