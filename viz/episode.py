@@ -20,7 +20,7 @@ import rerun.blueprint as rrb
 from tqdm.auto import tqdm
 
 from viz import rerun_compat as rc
-from viz.scene3d import SceneLogger
+from viz.scene3d import ProgressReplay, SceneLogger
 
 ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
 STATE_COLOR, ACTION_COLOR, PREDICTED_COLOR = (31, 119, 180), (255, 127, 14), (44, 160, 44)
@@ -70,11 +70,15 @@ class LogOptions:
 # -- logging ---------------------------------------------------------------------------------------------
 def log_series(rec: rr.RecordingStream, entity: str, series: Series, fps: float, color, offset_s: float = 0.0,
                points: bool = False) -> None:
-    """One scalar entity per named column, with the name as its series label."""
+    """One scalar entity per named column, with the name as its series label (`points`: small dots, e.g.
+    predicted chunks that overlap, over the executed lines)."""
     idx = rc.frame_indexes(series.frames, fps, offset_s)
     for j, name in enumerate(series.names):
         path = f"{entity}/{name}"
-        (rc.series_points if points else rc.series_style)(rec, path, name, color)
+        if points:
+            rc.series_points(rec, path, name, color, size=1.0)
+        else:
+            rc.series_style(rec, path, name, color)
         rc.send_scalars(rec, path, idx, series.values[:, j])
 
 
@@ -100,26 +104,30 @@ def scene_for(model_xml: str | None) -> SceneLogger:
 def log_episode(rec: rr.RecordingStream, root: str, ep: EpisodeData, options: LogOptions = LogOptions(),
                 offset_s: float = 0.0) -> None:
     """Log `ep` under `root` (e.g. "episode", "demo"); `offset_s` shifts its `time` timeline."""
-    rec.log(f"{root}/metadata", rr.TextDocument(metadata_markdown(ep.title, ep.metadata), media_type="text/markdown"),
-            static=True)
     log_series(rec, f"{root}/joints/state", ep.state, ep.fps, STATE_COLOR, offset_s)
     if ep.action is not None:
         log_series(rec, f"{root}/joints/action", ep.action, ep.fps, ACTION_COLOR, offset_s)
     env = ep.environment_state
     if env is not None:
-        progress = [j for j, n in enumerate(env.names) if "." not in n]
-        if progress:
-            log_series(rec, f"{root}/progress", Series(env.frames, env.values[:, progress],
-                                                       [env.names[j] for j in progress]), ep.fps, None, offset_s)
+        scalars = [j for j, n in enumerate(env.names) if "." not in n]  # skill progress, not object poses
+        if scalars:
+            log_series(rec, f"{root}/progress", Series(env.frames, env.values[:, scalars],
+                                                       [env.names[j] for j in scalars]), ep.fps, None, offset_s)
+    metadata = dict(ep.metadata)
     if options.scene:
         scene = scene_for(ep.model_xml)
         scene.log_static(rec, f"{root}/scene")
         env_vals = _align(env, ep.state.frames) if env is not None else None
-        trans, quats = scene.replay(ep.state.names, ep.state.values, env.names if env else None, env_vals)
-        scene.send_poses(rec, f"{root}/scene", rc.frame_indexes(ep.state.frames, ep.fps, offset_s), trans, quats)
+        tracker = ProgressReplay() if env is not None else None
+        scene.replay(rec, f"{root}/scene", ep.state.frames, ep.fps, offset_s, ep.state.names, ep.state.values,
+                     env.names if env else None, env_vals, tracker)
+        if tracker is not None:
+            metadata |= _replay_check(tracker, env)
         tcp = scene.tcp_path(ep.state.values[:, : len(ARM_JOINTS)], ARM_JOINTS) if scene._tcp >= 0 else None
         if tcp is not None:
             rec.log(f"{root}/scene/tcp_path", rr.LineStrips3D([tcp], colors=[STATE_COLOR], radii=0.002), static=True)
+    rec.log(f"{root}/metadata", rr.TextDocument(metadata_markdown(ep.title, metadata), media_type="text/markdown"),
+            static=True)
     total = sum(len(imgs) for _, imgs in ep.images.values())
     with tqdm(total=total, desc=f"log {root} cameras", unit="img", leave=False, disable=total < 200) as bar:
         for cam, (frames, imgs) in ep.images.items():
@@ -127,6 +135,21 @@ def log_episode(rec: rr.RecordingStream, root: str, ep: EpisodeData, options: Lo
                 rc.set_frame(rec, int(f), ep.fps, offset_s)
                 log_image(rec, f"{root}/cameras/{cam}", img, options.jpeg_quality)
                 bar.update()
+
+
+def _replay_check(progress: ProgressReplay, env: Series) -> dict[str, str]:
+    """What the 3D scene's replayed butter patches and cut show against what the recording says at its end
+    (they differ when the recording started with butter or a cut already there)."""
+    recorded = dict(zip(env.names, env.values[-1]))
+    out = {}
+    if recorded.get("butter_coverage", 0) > 0 or progress.butter_cells:
+        from sim.scene import BUTTER_GRID
+
+        out["3D scene butter cells"] = (f"{progress.butter_cells} replayed, "
+                                        f"{round(recorded.get('butter_coverage', 0) * BUTTER_GRID**2)} recorded")
+    if recorded.get("cut_depth", 0) > 0 or progress.cut_depth:
+        out["3D scene cut depth"] = f"{progress.cut_depth:.2f} replayed, {recorded.get('cut_depth', 0):.2f} recorded"
+    return out
 
 
 def _align(series: Series, frames: np.ndarray) -> np.ndarray:
@@ -139,18 +162,18 @@ def episode_column(root: str, cameras: Sequence[str], extra: Sequence[rrb.View] 
     """Blueprint column of one episode: cameras, 3D scene, joint plots, progress and metadata."""
     cams = rrb.Horizontal(*[rrb.Spatial2DView(origin=f"{root}/cameras/{c}", name=c) for c in cameras])
     plots = rrb.Horizontal(
-        rrb.TimeSeriesView(origin=f"{root}/joints/state", name="joint states"),
-        rrb.TimeSeriesView(origin=f"{root}/joints", contents=[f"{root}/joints/action/**", f"{root}/joints/predicted/**"],
+        rc.time_series(f"{root}/joints/state", name="joint states"),
+        rc.time_series(f"{root}/joints", contents=[f"{root}/joints/action/**", f"{root}/joints/predicted/**"],
                            name="actions"),
     )
-    bottom = rrb.Horizontal(rrb.TimeSeriesView(origin=f"{root}/progress", name="progress"), *extra,
+    bottom = rrb.Horizontal(rc.time_series(f"{root}/progress", name="progress"), *extra,
                             rrb.TextDocumentView(origin=f"{root}/metadata", name="metadata"))
     return rrb.Vertical(cams, rc.scene_view(f"{root}/scene", f"{name or root}: 3D scene"), plots,
                         bottom, row_shares=[2, 3, 2, 2])
 
 
 def episode_blueprint(root: str, cameras: Sequence[str]) -> rrb.Blueprint:
-    return rrb.Blueprint(episode_column(root, cameras), collapse_panels=True)
+    return rc.blueprint(episode_column(root, cameras))
 
 
 # -- sources ---------------------------------------------------------------------------------------------
@@ -185,7 +208,13 @@ def load_dataset_episode(skill: str, episode: int, datasets_dir: str | Path = "d
     def series(key: str) -> Series | None:
         if key not in columns:
             return None
-        return Series(frames, np.stack(columns[key]).astype(np.float64), list(feats[key]["names"]))
+        values, names = np.stack(columns[key]).astype(np.float64), list(feats[key]["names"])
+        if key == "observation.environment_state" and names == [f"{key}_{j}" for j in range(len(names))]:
+            from sim.kitchen import Kitchen  # converted without entry names: the kitchen's, when the width fits
+
+            kitchen = Kitchen.environment_state_names()
+            names = kitchen if len(kitchen) == len(names) else names
+        return Series(frames, values, names)
 
     info = _colada_episode_info(root, episode)
     ep_meta = meta.episodes[episode]

@@ -4,6 +4,7 @@ only when asked and when a display exists; the web viewer on loopback (127.0.0.1
 from __future__ import annotations
 
 import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,17 +29,22 @@ class ViewerConfig:
 
 
 def finish(rec: rr.RecordingStream, blueprint: rrb.Blueprint, name: str, cfg: ViewerConfig) -> Path:
-    """Write the .rrd, print how to open it, then spawn or serve if asked. Returns the .rrd path."""
+    """Write the .rrd, print how to open it, then spawn or serve if asked. Returns the .rrd path.
+    Without a display, --spawn says so and carries on: the .rrd is the result either way."""
     path = Path(cfg.save) if cfg.save else Path("outputs/viz") / f"{name}.rrd"
     if path.suffix != ".rrd":
         raise ValueError(f"--save {path}: the file must end in .rrd")
     rc.save_rrd(rec, path, blueprint)
-    print(f"viz: wrote {path} ({path.stat().st_size / 1e6:.1f} MB); open it with: {rc.open_command(path)}")
+    print(f"viz: wrote {path} ({path.stat().st_size / 1e6:.1f} MB); open it with: {rc.open_command(path)}", flush=True)
     if cfg.spawn:
-        rc.spawn_viewer(path)
+        try:
+            rc.spawn_viewer(path)
+        except rc.NoDisplayError as e:
+            print(f"viz: {e}", file=sys.stderr, flush=True)
     if cfg.serve:
         proc = rc.serve(path, cfg.web_port, cfg.grpc_port)
-        print(f"viz: web viewer on http://127.0.0.1:{cfg.web_port} (loopback only); Ctrl-C stops it")
+        print(f"viz: web viewer on {rc.serve_url(cfg.web_port, cfg.grpc_port)} (loopback only); Ctrl-C stops it",
+              flush=True)
         try:
             proc.wait()
         except KeyboardInterrupt:
@@ -47,4 +53,6 @@ def finish(rec: rr.RecordingStream, blueprint: rrb.Blueprint, name: str, cfg: Vi
                 proc.wait(timeout=5)
             except subprocess.TimeoutExpired:
                 proc.kill()
+                proc.wait()
+            print("viz: web viewer stopped", flush=True)
     return path

@@ -44,6 +44,11 @@ def set_frame(rec: rr.RecordingStream, frame: int, fps: float, offset_s: float =
     rec.set_time("time", duration=offset_s + frame / fps)
 
 
+def clear_time(rec: rr.RecordingStream) -> None:
+    """Forget every timeline's current value (the next logs carry only the times set after this)."""
+    rec.reset_time()
+
+
 def set_clock(rec: rr.RecordingStream, timeline: str, seconds: float) -> None:
     rec.set_time(timeline, duration=seconds)
 
@@ -72,18 +77,19 @@ def send_poses(rec: rr.RecordingStream, entity: str, indexes: list, translations
 
 
 def series_style(rec: rr.RecordingStream, entity: str, name: str, color: Sequence[int] | None = None,
-                 dashed: bool = False) -> None:
-    """Static name (and colour) of a time series line."""
-    kwargs = {"names": [name]}
+                 step: bool = False) -> None:
+    """Static name (and colour) of a time series line; `step`: hold each value until the next one
+    (a state such as "stage running", not a quantity to interpolate)."""
+    kwargs: dict = {"names": [name]}
     if color is not None:
         kwargs["colors"] = [list(color)]
-    if dashed:
-        kwargs["widths"] = [1.0]
+    if step:
+        kwargs["interpolation_mode"] = "StepAfter"
     rec.log(entity, rr.SeriesLines(**kwargs), static=True)
 
 
-def series_points(rec: rr.RecordingStream, entity: str, name: str, color: Sequence[int]) -> None:
-    rec.log(entity, rr.SeriesPoints(names=[name], colors=[list(color)], marker_sizes=[2.0]), static=True)
+def series_points(rec: rr.RecordingStream, entity: str, name: str, color: Sequence[int], size: float = 2.0) -> None:
+    rec.log(entity, rr.SeriesPoints(names=[name], colors=[list(color)], marker_sizes=[size]), static=True)
 
 
 def save_rrd(rec: rr.RecordingStream, path: str | Path, blueprint: rrb.Blueprint | None) -> Path:
@@ -103,7 +109,7 @@ def save_rrd(rec: rr.RecordingStream, path: str | Path, blueprint: rrb.Blueprint
     return path
 
 
-def scene_view(origin: str, name: str, eye=(1.35, -0.95, 0.95), target=(0.35, 0.05, 0.1)) -> rrb.Spatial3DView:
+def scene_view(origin: str, name: str, eye=(0.82, -0.48, 0.42), target=(0.42, 0.0, 0.03)) -> rrb.Spatial3DView:
     """A 3D view looking at the kitchen table from the front right, z up."""
     return rrb.Spatial3DView(
         origin=origin, name=name, background=rrb.Background(kind="SolidColor", color=[40, 40, 48]),
@@ -113,10 +119,12 @@ def scene_view(origin: str, name: str, eye=(1.35, -0.95, 0.95), target=(0.35, 0.
 # -- reading back ------------------------------------------------------------------------------------------
 @dataclass
 class EntitySummary:
-    """What one entity holds in an .rrd: its columns, rows per timeline (-1 key: static rows)."""
+    """What one entity holds in an .rrd: its columns, rows per timeline, instances per row."""
 
     columns: set[str] = field(default_factory=set)
     rows: dict[str, int] = field(default_factory=dict)  # timeline -> rows; "static" for static rows
+    instances: dict[str, list[tuple[int, int]]] = field(default_factory=dict)
+    """column -> (frame_index, instances) of each row on the frame_index timeline."""
 
 
 @dataclass
@@ -131,6 +139,10 @@ class RrdSummary:
 
     def rows(self, entity: str, timeline: str = "frame_index") -> int:
         return self.entities[entity].rows.get(timeline, 0)
+
+    def instances(self, entity: str, column: str) -> list[int]:
+        """How many instances (boxes, points, ...) `column` has in each row of `entity`, in frame order."""
+        return [n for _, n in sorted(self.entities[entity].instances.get(column, []))]
 
 
 def _summarise(chunks) -> RrdSummary:
@@ -149,6 +161,12 @@ def _summarise(chunks) -> RrdSummary:
         for name in index:
             timelines.add(name)
             ent.rows[name] = ent.rows.get(name, 0) + batch.num_rows
+        if "frame_index" in index:
+            frames = batch.column("frame_index").to_pylist()
+            for name in data:
+                col = batch.column(name)
+                lengths = col.value_lengths().to_pylist() if hasattr(col, "value_lengths") else [1] * len(col)
+                ent.instances.setdefault(name, []).extend((f, n or 0) for f, n in zip(frames, lengths))
     return RrdSummary(entities, timelines)
 
 
@@ -165,14 +183,29 @@ def read_rrd(path: str | Path) -> RrdSummary:
 
 
 # -- viewers -----------------------------------------------------------------------------------------------
+class NoDisplayError(RuntimeError):
+    """A native viewer was asked for on a machine without a display."""
+
+
 def rerun_binary() -> str:
-    """The `rerun` viewer executable shipped with the rerun-sdk wheel."""
-    exe = Path(sys.executable).with_name("rerun")
-    return str(exe) if exe.exists() else (shutil.which("rerun") or "rerun")
+    """The viewer executable shipped inside the rerun-sdk wheel. Not the `rerun` console script: that is
+    a Python wrapper whose child would outlive a terminate() sent to it."""
+    try:
+        import rerun_cli
+
+        exe = Path(rerun_cli.__file__).with_name("rerun")
+        if exe.exists():
+            return str(exe)
+    except ImportError:
+        pass
+    script = Path(sys.executable).with_name("rerun")
+    return str(script) if script.exists() else (shutil.which("rerun") or "rerun")
 
 
 def open_command(path: str | Path) -> str:
-    return f"{rerun_binary()} {path}"
+    """What a user types to open `path` (the environment's `rerun` script)."""
+    script = Path(sys.executable).with_name("rerun")
+    return f"{script if script.exists() else 'rerun'} {path}"
 
 
 def serve_command(path: str | Path, web_port: int, grpc_port: int) -> list[str]:
@@ -181,18 +214,39 @@ def serve_command(path: str | Path, web_port: int, grpc_port: int) -> list[str]:
             "--port", str(grpc_port), str(path)]
 
 
+def serve_url(web_port: int, grpc_port: int) -> str:
+    """The web viewer's address, pointed at its data server."""
+    return f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy"
+
+
 def has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def spawn_viewer(path: str | Path) -> subprocess.Popen:
-    """Open the native viewer on `path`; refuses when there is no display (headless machine)."""
+    """Open the native viewer on `path` (its SDK port on loopback, a free one); refuses without a display."""
     if not has_display():
-        raise RuntimeError(f"no display (DISPLAY/WAYLAND_DISPLAY unset): not opening a viewer. "
-                           f"Open the file elsewhere with `rerun {path}` or use --serve")
-    return subprocess.Popen([rerun_binary(), str(path)])
+        raise NoDisplayError(f"--spawn: no display (DISPLAY and WAYLAND_DISPLAY are unset), not opening a viewer. "
+                             f"Open {path} on a machine with a display (`rerun {path}`) or use --serve")
+    return subprocess.Popen([rerun_binary(), "--bind", "127.0.0.1", "--port", "0", str(path)])
 
 
 def serve(path: str | Path, web_port: int = 9090, grpc_port: int = 9876) -> subprocess.Popen:
     """Serve `path` in the web viewer at http://127.0.0.1:<web_port> (the caller stops the process)."""
     return subprocess.Popen(serve_command(path, web_port, grpc_port))
+
+
+# -- blueprints --------------------------------------------------------------------------------------------
+def blueprint(*parts: rrb.BlueprintPart, timeline: str = "time") -> rrb.Blueprint:
+    """Side panels collapsed, the time cursor on the last frame (the whole run is on screen; press play
+    to replay it)."""
+    return rrb.Blueprint(*parts, rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+                         rrb.TimePanel(state="collapsed", timeline=timeline, play_state="following"))
+
+
+def time_series(origin: str, name: str, contents: list[str] | None = None) -> rrb.TimeSeriesView:
+    """A plot whose x axis spans the whole timeline (without it, the 0.33 viewer opened some plots on a
+    window of a few seconds)."""
+    whole = rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite())
+    return rrb.TimeSeriesView(origin=origin, name=name, contents=contents or "$origin/**",
+                              axis_x=rrb.TimeAxis(view_range=whole))

@@ -27,6 +27,8 @@ from viz.episode import (ACTION_COLOR, ARM_JOINTS, PREDICTED_COLOR, STATE_COLOR,
                          log_series, metadata_markdown)
 from viz.scene3d import SceneLogger
 
+SHIPPED_LIBRARY = "policies/pretrained/kitchen"  # the pretrained kitchen library committed with the project
+
 
 class ExpertController:
     """The kitchen's scripted expert behind the controller interface `rollout()` drives."""
@@ -98,12 +100,13 @@ def log_sim_run(rec: rr.RecordingStream, root: str, controller, skill: str, seed
     states, actions, progress, success, poses = [obs["agent_pos"]], [], [info["progress"]], [0.0], [scene.poses(kitchen.data)]
     tcp = [kitchen.ee_pose()[0]]
 
-    def log_cameras(frame: int, o: dict) -> None:
+    def log_frame(frame: int, o: dict) -> None:
         rc.set_frame(rec, frame, fps)
         for cam, img in o["pixels"].items():
             log_image(rec, f"{root}/cameras/{cam}", img, options.jpeg_quality)
+        scene.log_dynamic(rec, f"{root}/scene", data=kitchen.data)  # butter, cut, pepper as the sim has them
 
-    log_cameras(0, obs)
+    log_frame(0, obs)
     bar = tqdm(total=env._max_episode_steps, desc=f"{root} {skill}", unit="step", leave=False)
     tap = ChunkTap(controller) if isinstance(controller, PolicyController) else None
     chunk_frames: list[int] = []
@@ -119,7 +122,7 @@ def log_sim_run(rec: rr.RecordingStream, root: str, controller, skill: str, seed
         success.append(float(inf["is_success"]))
         poses.append(scene.poses(kitchen.data))
         tcp.append(kitchen.ee_pose()[0])
-        log_cameras(frame + 1, o)
+        log_frame(frame + 1, o)
         bar.update()
 
     if tap is not None:
@@ -173,7 +176,7 @@ def rollout_blueprint(roots: list[str]) -> rrb.Blueprint:
     cams = list(Kitchen.camera_names)
     cols = [episode_column(r, cams, extra=[rrb.TextLogView(origin=f"{r}/adapter", name="adapter")]
                            if r == "rollout" else ()) for r in roots]
-    return rrb.Blueprint(rrb.Horizontal(*cols), collapse_panels=True)
+    return rc.blueprint(rrb.Horizontal(*cols))
 
 
 @dataclass
@@ -181,8 +184,8 @@ class RolloutViewConfig:
     """`colada viz rollout`: a learned skill's rollout beside the scripted demonstration."""
 
     skill: str
-    library: str = "skills"
-    """Skill library holding the base and the skill's adapter."""
+    library: str = SHIPPED_LIBRARY
+    """Skill library holding the base and the skill's adapter (default: the one shipped with the project)."""
     seed: int = EVAL_SEED
     """Scene seed (both runs use it)."""
     max_steps: int | None = None

@@ -22,6 +22,7 @@ from viz import rerun_compat as rc
 from viz.episode import LogOptions, VizInputError, load_mcap_episode, log_episode
 
 STAGE_LEVEL = {"demo": "DEBUG", "train": "WARN", "execute": "INFO", "assist": "DEBUG"}
+STAGE_ROW = {"demo": 1, "train": 2, "execute": 3, "assist": 4}  # height of a running stage in the stages plot
 
 
 @dataclass
@@ -51,6 +52,7 @@ def read_session(path: str | Path) -> list[dict]:
 
 
 def _at(rec: rr.RecordingStream, i: int, t: float) -> None:
+    rc.clear_time(rec)  # a rollout logged before leaves its frame_index set
     rc.set_sequence(rec, "event", i)
     rc.set_clock(rec, "time", t)
 
@@ -61,6 +63,7 @@ def log_session(rec: rr.RecordingStream, events: list[dict], extras: SessionExtr
     counts: dict[str, int] = defaultdict(int)
     open_stage: dict[str, dict] = {}
     skills: set[str] = set()
+    stages_seen: set[str] = set()
     for i, e in enumerate(events):
         kind, t = e["event"], float(e["t"])
         _at(rec, i, t)
@@ -83,7 +86,10 @@ def log_session(rec: rr.RecordingStream, events: list[dict], extras: SessionExtr
             stage = e.get("stage", "?")
             open_stage[stage] = e
             rec.log("session/stages", rr.TextLog(f"start {stage} {_stage_args(e)}", level=STAGE_LEVEL.get(stage, "INFO")))
-            rec.log(f"session/stages/{stage}", rr.Scalars(1.0))
+            if stage not in stages_seen:
+                rc.series_style(rec, f"session/stages/{stage}", stage, _color(stage), step=True)
+                stages_seen.add(stage)
+            rec.log(f"session/stages/{stage}", rr.Scalars(STAGE_ROW.get(stage, len(STAGE_ROW) + 1)))
             counts["stages"] += 1
         elif kind == "stage_end":
             stage = e.get("stage", "?")
@@ -155,13 +161,13 @@ def session_blueprint(rollout_roots: list[str]) -> rrb.Blueprint:
         row_shares=[3, 2, 2, 1],
     )
     plots = rrb.Vertical(
-        rrb.TimeSeriesView(origin="session/lookups/scores", name="lookup similarity per skill"),
-        rrb.TimeSeriesView(origin="session/stages", name="stages (1 = running)"),
-        rrb.TimeSeriesView(origin="session/train", name="training loss"),
+        rc.time_series("session/lookups/scores", name="lookup similarity per skill"),
+        rc.time_series("session/stages", name="stages running (demo 1, train 2, execute 3)"),
+        rc.time_series("session/train", name="training loss"),
     )
     right = [plots]
     if rollout_roots:
         right.append(rrb.Tabs(*[rrb.Vertical(rrb.Spatial2DView(origin=f"{r}/cameras/front", name="front"),
                                              rc.scene_view(f"{r}/scene", "3D scene"), name=r.split("/")[-1])
                                 for r in rollout_roots]))
-    return rrb.Blueprint(rrb.Horizontal(left, *right), collapse_panels=True)
+    return rc.blueprint(rrb.Horizontal(left, *right))
