@@ -9,8 +9,7 @@ Writing is all-or-nothing: a new dataset is built in a temporary folder beside t
 into place; appending copies the existing dataset, resumes it there and swaps the folders at the end.
 
 Video datasets are written with LeRobot's ``add_frame``/``save_episode`` (streaming encoder). PNG datasets
-go through :mod:`pipeline.lerobot_writer` (LeRobot's metadata and statistics code, whole episodes at once):
-each episode's images are PNG-encoded in a pool of worker processes while the next file is read, and
+go through :mod:`pipeline.lerobot_writer` (LeRobot's metadata and statistics code, whole episodes at once);
 cameras recorded as 8-bit RGB PNG keep their bytes as they are.
 """
 
@@ -18,13 +17,10 @@ from __future__ import annotations
 
 import hashlib
 import json
-import multiprocessing
 import shutil
 import tempfile
 import time
-import warnings
 from collections.abc import Iterable, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,7 +38,7 @@ from pipeline.mcap_io import (
     json_vector,
     read_recording,
 )
-from pipeline.lerobot_writer import LEROBOT_PNG_LEVEL, PngEpisodeWriter, encode_png, image_stats, is_rgb8_png
+from pipeline.lerobot_writer import PngEpisodeWriter, encode_png, image_stats, is_rgb8_png
 from pipeline.topic_map import IMAGE_PREFIX, TopicMap, load_topic_map
 from recorders.mcap_writer import META_EPISODE, META_OUTCOME
 from recorders.session import check_skill
@@ -73,8 +69,9 @@ class ConvertConfig:
     task: str | None = None  # task text [the skill's description from sim.skills, else the recording's]
     repo_id: str | None = None  # dataset repo id stored in metadata [colada/<skill>]
     robot_type: str | None = None  # [topic map's, else the recording's robot]
-    workers: int = 2  # PNG datasets: processes encoding images while the next file is read (0: in this one)
-    png_compress_level: int = LEROBOT_PNG_LEVEL  # PNG datasets: zlib level [LeRobot's 6; 1 is ~2x faster, ~25% larger]
+    # PNG datasets: zlib level. 1 is LeRobot's write_image default; its add_frame uses 6 for image features, which
+    # makes files ~20% smaller and conversion ~1.7x slower (kitchen images, 2-core box).
+    png_compress_level: int = 1
     image_writer_threads: int = 2  # video datasets without streaming: LeRobot's async frame writers
     streaming_encoding: bool = True  # video: encode while frames are added, no PNG round trip (~2.4x faster)
 
@@ -90,9 +87,9 @@ class EpisodeFrames:
     info: dict[str, str]  # colada.episode metadata (may be empty for foreign files)
     success: bool | None
     sha256: str
-    # PNG datasets: image key -> PNG bytes per frame (kept from 8-bit RGB PNG recordings, else encoded, or the
-    # pool's pending result) and statistics; the raw frames leave ``frames`` once these are made.
-    png: dict[str, list[bytes] | Future] = field(default_factory=dict)
+    # PNG datasets: image key -> PNG bytes per frame (kept from 8-bit RGB PNG recordings, else encoded) and
+    # statistics; the raw frames leave ``frames`` once these are made.
+    png: dict[str, list[bytes]] = field(default_factory=dict)
     image_stats: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
 
     @property
@@ -335,9 +332,8 @@ def convert(
     ``skip_invalid``; already converted files (same sha256) are skipped."""
     cfg = config or ConvertConfig()
     check_skill(skill)
-    if cfg.workers < 0 or not 0 <= cfg.png_compress_level <= 9:
-        raise ValueError(f"workers must be >= 0 and png_compress_level 0..9 (zlib), got {cfg.workers} and "
-                         f"{cfg.png_compress_level}")
+    if not 0 <= cfg.png_compress_level <= 9:
+        raise ValueError(f"png_compress_level must be a zlib level 0..9, got {cfg.png_compress_level}")
     t_start = time.perf_counter()
     topic_map = load_topic_map(cfg.topic_map)
     datasets_dir = Path(cfg.datasets_dir)
@@ -351,75 +347,50 @@ def convert(
     from tqdm import tqdm
 
     episodes: list[tuple[EpisodeFrames, dict]] = []  # (episode, its LeRobot features)
-    pool: ProcessPoolExecutor | None = None
-    try:
-        for path in tqdm(files, desc=f"read {skill}", unit="file", leave=False):
-            try:
-                ep = load_episode(path, topic_map, cfg.fps, cfg.max_age_s)
-            except McapInputError as exc:
-                report.rejected.append((path, exc.problem))
-                print(f"  rejected {path}: {exc.problem}")
-                continue
-            if ep.sha256 in known:
-                report.skipped.append((path, "already in the dataset"))
-                continue
-            if cfg.only_success and ep.success is not True:
-                report.skipped.append((path, f"success={ep.success}"))
-                continue
-            features = dataset_features(ep, cfg.video)
-            if not cfg.video:
-                if pool is None and cfg.workers > 0 and len(ep.png) < len(topic_map.image_keys):
-                    pool = _png_pool(cfg.workers)
-                _stage_png(ep, pool, cfg.png_compress_level)
-            episodes.append((ep, features))
-        if report.rejected and not cfg.skip_invalid:
-            listing = "; ".join(f"{p}: {why}" for p, why in report.rejected)
-            raise ConversionError(f"{len(report.rejected)} bad recording(s), nothing written: {listing}",
-                                  report.rejected)
-        if episodes:
-            first, features = episodes[0]
-            fps_set = {ep.fps for ep, _ in episodes}
-            if len(fps_set) > 1:
-                raise ConversionError(f"episodes have different fps {sorted(fps_set)}; pass fps= to resample all alike")
-            for ep, feats in episodes[1:]:
-                why = _same_features(features, feats)
-                if why:
-                    raise ConversionError(f"{ep.path}: does not match {first.path}: {why}")
-            _write(skill, target, [ep for ep, _ in episodes], features, topic_map, cfg, report)
-    finally:
-        if pool is not None:  # every result is in by now (or no longer wanted): let the workers exit alone
-            pool.shutdown(wait=False, cancel_futures=True)
+    for path in tqdm(files, desc=f"read {skill}", unit="file", leave=False):
+        try:
+            ep = load_episode(path, topic_map, cfg.fps, cfg.max_age_s)
+        except McapInputError as exc:
+            report.rejected.append((path, exc.problem))
+            print(f"  rejected {path}: {exc.problem}")
+            continue
+        if ep.sha256 in known:
+            report.skipped.append((path, "already in the dataset"))
+            continue
+        if cfg.only_success and ep.success is not True:
+            report.skipped.append((path, f"success={ep.success}"))
+            continue
+        features = dataset_features(ep, cfg.video)
+        if not cfg.video:
+            _stage_png(ep, cfg.png_compress_level)
+        episodes.append((ep, features))
+    if report.rejected and not cfg.skip_invalid:
+        listing = "; ".join(f"{p}: {why}" for p, why in report.rejected)
+        raise ConversionError(f"{len(report.rejected)} bad recording(s), nothing written: {listing}", report.rejected)
+    if episodes:
+        first, features = episodes[0]
+        fps_set = {ep.fps for ep, _ in episodes}
+        if len(fps_set) > 1:
+            raise ConversionError(f"episodes have different fps {sorted(fps_set)}; pass fps= to resample all alike")
+        for ep, feats in episodes[1:]:
+            why = _same_features(features, feats)
+            if why:
+                raise ConversionError(f"{ep.path}: does not match {first.path}: {why}")
+        _write(skill, target, [ep for ep, _ in episodes], features, topic_map, cfg, report)
     report.seconds = time.perf_counter() - t_start
     report.fps = episodes[0][0].fps if episodes else 0
     print(report.summary())
     return report
 
 
-def _png_pool(workers: int) -> ProcessPoolExecutor:
-    """Processes for PNG encoding, forked now so that they inherit this process's imports (a spawned worker
-    would first spend about a second importing).
-
-    Python 3.12 warns when a process with threads forks (importing torch starts some, so does tqdm): a
-    child could inherit a lock another thread held. These children only run ``encode_png`` (PIL and zlib
-    on the arrays they are sent), which takes none of those locks; LeRobot's own process pools (video
-    encoding) fork the same way.
-    """
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork"))
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", r"This process .* is multi-threaded", DeprecationWarning)
-        pool.submit(int)  # a fork pool forks all its workers on the first submit
-    return pool
-
-
-def _stage_png(ep: EpisodeFrames, pool: ProcessPoolExecutor | None, compress_level: int) -> None:
-    """PNG datasets: image statistics now and PNG bytes (kept from the recording, else encoded in ``pool``
-    while the next file is read), then drop the raw frames so that many episodes fit in memory."""
+def _stage_png(ep: EpisodeFrames, compress_level: int) -> None:
+    """PNG datasets: image statistics and PNG bytes (kept from the recording, else encoded) now, then drop the
+    raw frames so that many episodes fit in memory until they are written."""
     for key in [k for k in ep.frames if k.startswith(IMAGE_PREFIX)]:
         frames = ep.frames.pop(key)
         ep.image_stats[key] = image_stats(frames)
-        if key in ep.png:
-            continue
-        ep.png[key] = pool.submit(encode_png, frames, compress_level) if pool else encode_png(frames, compress_level)
+        if key not in ep.png:
+            ep.png[key] = encode_png(frames, compress_level)
 
 
 def _write(
@@ -470,8 +441,7 @@ def _write(
                         writer.add_frame(frame)
                     writer.save_episode()
                 else:
-                    png = {k: v.result() if isinstance(v, Future) else v for k, v in ep.png.items()}
-                    writer.save_episode(ep.frames, png, ep.image_stats, task)
+                    writer.save_episode(ep.frames, ep.png, ep.image_stats, task)
                     ep.png.clear()
                 report.added.append(ep.path)
                 report.frames += ep.length

@@ -1,14 +1,15 @@
 """Whole-episode writer for LeRobot v3.0 datasets whose images are PNG bytes inside the parquet files.
 
 Why not LeRobot's ``add_frame``/``save_episode`` for such datasets: that path saves every image as a PNG
-file, decodes 100 of them per camera again for the episode statistics and runs a 5000-bin histogram over
-every pixel (about 0.18 s per 96x96 camera per episode on a 2-core box), then embeds the files into the
-parquet table row by row (about 0.3 s per episode): together about 80% of conversion time. A converted
-episode is complete in memory, so this module writes the same dataset in one go:
+file, decodes 100 of them per camera again for the episode statistics and sorts every pixel into a
+5000-bin histogram, then embeds the files into the parquet table row by row. Converting 3 kitchen episodes
+(348 frames, 3 cameras 96x96) that way took 3.7 s on a shared 2-core box: 1.9 s image statistics, 1.1 s
+PNG encoding, 0.4 s embedding. A converted episode is complete in memory, so this module writes the same
+dataset in one go:
 
 - ``data/chunk-XXX/file-XXX.parquet``: the table LeRobot's writer produces, with the schema from LeRobot's
-  ``get_hf_features_from_features``, PNG bytes from the PIL call and compression level of LeRobot's
-  ``write_image`` (byte for byte the same images), and LeRobot's file roll-over rule;
+  ``get_hf_features_from_features``, PNG bytes from the PIL call of LeRobot's ``write_image`` (byte for byte
+  the same images at the same zlib level) and LeRobot's file roll-over rule;
 - ``meta/``: through LeRobot's own ``LeRobotDatasetMetadata`` (``create`` or load to append,
   ``save_episode_tasks``, ``save_episode``, ``finalize``), so info, tasks, episodes and aggregated stats are
   LeRobot's;
@@ -39,7 +40,8 @@ def is_rgb8_png(data: bytes) -> bool:
 
 
 def encode_png(frames: np.ndarray, compress_level: int = LEROBOT_PNG_LEVEL) -> list[bytes]:
-    """PNG bytes of each (H, W, 3) uint8 frame, made as LeRobot's ``write_image`` makes its files."""
+    """PNG bytes of each (H, W, 3) uint8 frame, made as LeRobot's ``write_image`` makes its files (PNG encoding
+    is most of a raw recording's conversion time: ~0.3 ms per 96x96 image at level 1, ~0.7 ms at 6)."""
     from PIL import Image
 
     out = []

@@ -201,7 +201,7 @@ def test_png_recordings_keep_their_bytes_jpeg_becomes_png(tmp_path):
 
     from pipeline.lerobot_writer import PNG_SIGNATURE, encode_png
 
-    cfg = ConvertConfig(datasets_dir=tmp_path / "ds", video=False, png_compress_level=1, workers=0)
+    cfg = ConvertConfig(datasets_dir=tmp_path / "ds", video=False, png_compress_level=1)
     written = write_episode(tmp_path / "png" / "e.mcap", steps=8, image_format="png")
     convert("place_bread", tmp_path / "png", cfg)
     table = pq.read_table(tmp_path / "ds/place_bread/data/chunk-000/file-000.parquet")
