@@ -444,7 +444,7 @@ def test_ros2_bag_converts_with_shipped_example_map(tmp_path):
         assert item["task"] == "pick up the cube"
 
 
-# -- stock LeRobot tools on a converted dataset ------------------------------------------------------------
+# -- stock LeRobot tools on converted datasets: ds/ video (LeRobot's writer), ds_png/ PNG (pipeline.lerobot_writer)
 @pytest.fixture(scope="module")
 def converted(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("lerobot")
@@ -461,12 +461,16 @@ def converted(tmp_path_factory):
         lines.append(f"  {key}: {{topic: {src.topic}, schema: [{', '.join(src.schemas)}]{extra}}}")
     (tmp / "two.yaml").write_text("\n".join(lines) + "\n")
     convert("place_bread", tmp / "rec", ConvertConfig(datasets_dir=tmp / "ds", topic_map=tmp / "two.yaml"))
+    convert("place_bread", tmp / "rec", ConvertConfig(datasets_dir=tmp / "ds_png", topic_map=tmp / "two.yaml",
+                                                      video=False))
     return tmp
 
 
-def test_lerobot_train_act_on_converted_dataset(converted):
-    out = converted / "train"
-    cmd = [str(BIN / "lerobot-train"), "--dataset.repo_id=colada/place_bread", f"--dataset.root={converted}/ds/place_bread",
+@pytest.mark.parametrize("datasets", ["ds", "ds_png"], ids=["video", "png"])
+def test_lerobot_train_act_on_converted_dataset(converted, datasets):
+    out = converted / f"train_{datasets}"
+    cmd = [str(BIN / "lerobot-train"), "--dataset.repo_id=colada/place_bread",
+           f"--dataset.root={converted}/{datasets}/place_bread",
            "--policy.type=act", "--policy.push_to_hub=false", "--policy.pretrained_backbone_weights=null",
            "--policy.dim_model=32", "--policy.n_heads=2", "--policy.dim_feedforward=64", "--policy.n_encoder_layers=1",
            "--policy.n_decoder_layers=1", "--policy.n_vae_encoder_layers=1", "--policy.chunk_size=5",
@@ -480,7 +484,7 @@ def test_lerobot_train_act_on_converted_dataset(converted):
 def test_lerobot_dataset_viz_saves_rrd(converted):
     out = converted / "viz"
     cmd = [str(BIN / "lerobot-dataset-viz"), "--repo-id", "colada/place_bread", "--root",
-           f"{converted}/ds/place_bread", "--episode-index", "1", "--save", "1", "--output-dir", str(out)]
+           f"{converted}/ds_png/place_bread", "--episode-index", "1", "--save", "1", "--output-dir", str(out)]
     res = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=600)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     rrd = list(out.glob("*.rrd"))
@@ -488,10 +492,11 @@ def test_lerobot_dataset_viz_saves_rrd(converted):
 
 
 def test_converted_dataset_loads_offline_in_fresh_process(converted):
-    code = ("from lerobot.datasets.lerobot_dataset import LeRobotDataset as D; "
-            f"d = D('colada/place_bread', root='{converted}/ds/place_bread'); "
-            "print(d.meta.total_episodes, len(d), sorted(d.meta.camera_keys), d[5]['observation.images.front'].shape)")
+    code = ("from lerobot.datasets.lerobot_dataset import LeRobotDataset as D\n"
+            "for ds in ('ds', 'ds_png'):\n"
+            f"    d = D('colada/place_bread', root='{converted}/' + ds + '/place_bread')\n"
+            "    print(d.meta.total_episodes, len(d), sorted(d.meta.camera_keys), d[5]['observation.images.front'].shape)")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=ENV, timeout=300)
     assert res.returncode == 0, res.stderr[-3000:]
-    assert res.stdout.split("\n")[-2] == "2 60 ['observation.images.front', 'observation.images.wrist'] " \
-                                         "torch.Size([3, 96, 96])"
+    assert res.stdout.split("\n")[-3:-1] == ["2 60 ['observation.images.front', 'observation.images.wrist'] "
+                                             "torch.Size([3, 96, 96])"] * 2
