@@ -58,8 +58,8 @@ def image_stats(frames: np.ndarray) -> dict[str, np.ndarray]:
 
     Same frames as LeRobot's ``compute_episode_stats`` (its ``sample_indices``), but exact, from 256-bin
     value counts per channel: LeRobot's ``RunningQuantileStats`` gives the same min, max, mean and std (up to
-    float32 rounding) and quantiles within one of its 5000 histogram bins, at about 40x the cost because it
-    sorts every pixel.
+    float32 rounding) and quantiles within one of its 5000 histogram bins, at about 20x the cost (0.18 s per
+    96x96 camera per episode) because it sorts every pixel.
     """
     from lerobot.datasets.compute_stats import DEFAULT_QUANTILES, sample_indices
 
