@@ -90,6 +90,7 @@ def _rollouts(jobs: list[tuple[str, Path, str]], cfg: BenchSkillConfig, console:
             pool, done = None, (_eval_job(*a) for a in args)
         for path, skill, successes in done:
             results[(path, skill)] = successes
+            console.log(f"{Path(path).name} {skill}: {sum(successes)}/{len(successes)}")
             status.update(f"rollouts: {len(results)}/{len(jobs)} skills ({skill}: {sum(successes)}/{len(successes)})")
         if pool is not None:
             pool.shutdown()
