@@ -30,8 +30,7 @@ from rich.table import Table
 
 from pipeline.evaluate import EVAL_SEED, checkpoint_controller, evaluate, library_controller, wilson_interval
 from pipeline.pretrain import NEW_SKILLS, KitchenPretrainConfig, run_pretrain
-
-SHIPPED_LIBRARY = Path("policies/pretrained/kitchen")
+from pipeline.skill_library import SHIPPED_LIBRARY
 
 
 @dataclass

@@ -142,7 +142,10 @@ def _cmd_study(args: argparse.Namespace) -> None:
 
     cfg = replace(_agent_config(args), study_trials=args.trials)
     out = Path(args.out) if args.out else cfg.log_dir.parent / "study"
-    study(cfg, robot_factory=study_robot_factory(args.library, out), out_dir=out)
+    from pipeline.skill_library import SHIPPED_LIBRARY
+
+    library = args.library or SHIPPED_LIBRARY
+    study(cfg, robot_factory=study_robot_factory(library, out), out_dir=out)
 
 
 def _cmd_agent_calibrate(args: argparse.Namespace) -> None:
@@ -277,8 +280,8 @@ def build_parser() -> argparse.ArgumentParser:
     agent_args(p)
     p = add("study", _cmd_study, "the paper's two-phase study: COLADA vs the two baseline agents")
     p.add_argument("--trials", type=int, default=4)
-    p.add_argument("--library", type=Path, default=Path("policies/pretrained/kitchen"),
-                   help="pretrained skill library each participant's robot starts from (copied)")
+    p.add_argument("--library", type=Path, default=None,
+                   help="pretrained skill library each participant's robot starts from (copied) [the shipped one]")
     p.add_argument("--out", default=None)
     agent_args(p)
     p = add("agent-calibrate", _cmd_agent_calibrate, "fit the skill-lookup threshold on the paraphrase set")

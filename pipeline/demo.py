@@ -21,8 +21,8 @@ from pipeline.agent.metrics import format_metrics, log_metrics
 from pipeline.agent.session_log import read_log
 from pipeline.agent.users import ScriptedUser
 from pipeline.agent_robot import SimRobot, SimRobotConfig, copy_library
+from pipeline.skill_library import SHIPPED_LIBRARY
 
-SHIPPED_LIBRARY = Path(__file__).resolve().parent.parent / "policies" / "pretrained" / "kitchen"
 
 REQUEST = "make me a lettuce sandwich with butter"
 RECIPE = "put the bread on the plate, spread butter on it, add lettuce, then close the sandwich with the top slice"

@@ -47,6 +47,8 @@ BASE_META = "base.json"
 MODEL_WEIGHTS = "model.safetensors"
 LOCK_FILE = ".lock"
 TMP_PREFIX = ".tmp-"
+# The pretrained kitchen library committed with the project (made by `make pretrain`).
+SHIPPED_LIBRARY = Path(__file__).resolve().parent.parent / "policies" / "pretrained" / "kitchen"
 FORMAT_VERSION = 1
 
 

@@ -9,13 +9,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-from pipeline.skill_library import SkillLibrary
-
-SHIPPED = Path(__file__).resolve().parent.parent / "policies" / "pretrained" / "kitchen"
+from pipeline.skill_library import SHIPPED_LIBRARY, SkillLibrary
 
 
 def test_lerobot_eval_runs_an_act_lora_skill_in_the_kitchen(tmp_path: Path) -> None:
-    checkpoint = SkillLibrary(SHIPPED).export_checkpoint("push_plate", tmp_path / "checkpoint")
+    checkpoint = SkillLibrary(SHIPPED_LIBRARY).export_checkpoint("push_plate", tmp_path / "checkpoint")
     out = tmp_path / "eval"
     cli = Path(sys.executable).parent / "lerobot-eval"
     proc = subprocess.run(

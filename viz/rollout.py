@@ -10,6 +10,7 @@ scripted expert (or any controller) run from the same seed through the same `rol
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -19,6 +20,7 @@ import torch
 from tqdm.auto import tqdm
 
 from pipeline.evaluate import EVAL_SEED, PolicyController, rollout
+from pipeline.skill_library import SHIPPED_LIBRARY
 from sim.env import KitchenEnv
 from sim.kitchen import Kitchen
 from sim.skills import get_skill
@@ -27,7 +29,6 @@ from viz.episode import (ACTION_COLOR, ARM_JOINTS, PREDICTED_COLOR, STATE_COLOR,
                          log_series, metadata_markdown)
 from viz.scene3d import SceneLogger
 
-SHIPPED_LIBRARY = "policies/pretrained/kitchen"  # the pretrained kitchen library committed with the project
 
 
 class ExpertController:
@@ -184,7 +185,7 @@ class RolloutViewConfig:
     """`colada viz rollout`: a learned skill's rollout beside the scripted demonstration."""
 
     skill: str
-    library: str = SHIPPED_LIBRARY
+    library: str | Path = SHIPPED_LIBRARY
     """Skill library holding the base and the skill's adapter (default: the one shipped with the project)."""
     seed: int = EVAL_SEED
     """Scene seed (both runs use it)."""
@@ -211,7 +212,7 @@ def log_rollout_view(rec: rr.RecordingStream, cfg: RolloutViewConfig,
                                 image_size=cfg.image_size, title=f"demonstration: {cfg.skill} (scripted expert)"))
     runs.append(log_sim_run(rec, "rollout", controller, cfg.skill, cfg.seed, max_steps=cfg.max_steps,
                             image_size=cfg.image_size, title=f"rollout: {cfg.skill} ({type(controller.policy).__name__})",
-                            extra_metadata={"library": cfg.library}))
+                            extra_metadata={"library": str(cfg.library)}))
     for r in runs:
         print(f"viz rollout: {r.root} {cfg.skill} {'success' if r.success else 'no success'} in {r.steps} steps"
               + (f", {r.inferences} chunk predictions" if r.inferences else ""))
