@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable, Iterator
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -371,9 +372,10 @@ def finetune(cfg: FinetuneConfig) -> TrainResult:
     optimizer = torch.optim.AdamW(trainable, lr=cfg.lr, weight_decay=0.0)
     gen = torch.Generator().manual_seed(cfg.seed)
 
-    if cfg.cache_features or not uses_cameras(policy.config):
+    cameras = uses_cameras(policy.config)
+    if cfg.cache_features or not cameras:
         t0 = time.perf_counter()
-        if uses_cameras(policy.config):
+        if cameras:
             cache = build_feature_cache(policy, pre, ds)
         else:
             cache = normalised_frames(pre, ds, list(policy.config.input_features), policy.config.chunk_size)
@@ -384,10 +386,7 @@ def finetune(cfg: FinetuneConfig) -> TrainResult:
             idx = torch.randint(n, (min(cfg.batch_size, n),), generator=gen)
             return {k: v[idx].to(cfg.device) for k, v in cache.items()}
 
-        if uses_cameras(policy.config):
-            with policy.cached_backbone():
-                result = _train_loop(policy, next_batch, cfg.steps, optimizer, f"finetune {cfg.skill}")
-        else:
+        with policy.cached_backbone() if cameras else nullcontext():
             result = _train_loop(policy, next_batch, cfg.steps, optimizer, f"finetune {cfg.skill}")
     else:
         cache_s = 0.0
