@@ -63,8 +63,14 @@ class RecordingSession:
         image_format: ImageFormat = "raw",
         operator: str = "",
         env: Any = None,
+        post_success_s: float = 1.0,
     ) -> None:
         self.skill = check_skill(skill)
+        # Recording goes on this long after the success check first passes (or until the source is
+        # done): cut at that first frame, a pick-and-place demo would end as the fingers start to open,
+        # and a policy cloned from it would barely see the release (it stalls holding the item). As in
+        # LeRobot's own sim datasets, the demonstrator's motion is recorded to its end.
+        self.post_success_s = post_success_s
         self.out_dir = Path(out_dir) if out_dir is not None else Path("recordings") / skill
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.image_format, self.operator = image_format, operator
@@ -121,7 +127,9 @@ class RecordingSession:
         success = bool(info.get("is_success", False))
         try:
             self._log_obs(writer, obs)
-            for _ in range(max_steps):
+            after_success = round(self.post_success_s * k.fps)
+            succeeded_at: int | None = None
+            for step in range(max_steps):
                 controls = source.poll_controls()
                 if controls:
                     control = controls[0]
@@ -130,8 +138,10 @@ class RecordingSession:
                 writer.log_action(_ns(k.time), action, source.ee_target)
                 obs, _, terminated, truncated, info = self.env.step(action)
                 self._log_obs(writer, obs)
-                success = bool(info.get("is_success", False))
-                if terminated or truncated or source.done:
+                success = bool(info.get("is_success", False))  # the outcome is the final state's
+                if terminated and succeeded_at is None:
+                    succeeded_at = step
+                if truncated or source.done or (succeeded_at is not None and step - succeeded_at >= after_success):
                     break
         except BaseException:
             writer.close(success=None, notes="recording raised")

@@ -17,15 +17,6 @@ from sim.skills import get_skill
 
 FINGERTIP = 0.007  # fingertips reach this far beyond the TCP along the approach axis
 OPEN, CLOSED = scene.GRIPPER_MAX, 0.0
-# Finger-opening command while holding a food item: its width less this squeeze (400 N/m per finger
-# gives ~2.4 N grip, ten times the heaviest item's weight at friction 2). Closing all the way instead
-# would leave the fingers blocked while the command ramps through the item's width: the robot's state
-# stands still while the action keeps changing, and a policy cloned from such demonstrations cannot
-# tell when to lift or when the release has begun (it stalls holding the item at the place pose).
-SQUEEZE = 0.012
-GRIP_WIDTH = {"bread_bottom": 2 * scene.BREAD[0], "bread_top": 2 * scene.BREAD[0],
-              "cheese_slice": 2 * scene.CHEESE_SLICE[0], "lettuce": 2 * scene.LETTUCE[0],
-              "tomato": 2 * scene.TOMATO[0]}
 
 
 @dataclass
@@ -137,14 +128,13 @@ def _pick_and_place(k: Kitchen, item: str) -> list[Waypoint]:
     z_place = top + 0.003 + 0.0015 + FINGERTIP
     z_carry = max(top, pos[2]) + 0.10
     g, p = down(grasp_yaw), down(place_yaw)
-    grip = GRIP_WIDTH[item] - SQUEEZE
     return [
         Waypoint(np.array([pos[0], pos[1], z_grasp + 0.10]), g, OPEN, 1.2),
         Waypoint(np.array([pos[0], pos[1], z_grasp]), g, OPEN, 0.8),
-        Waypoint(np.array([pos[0], pos[1], z_grasp]), g, grip, 0.4),
-        Waypoint(np.array([pos[0], pos[1], z_carry]), g, grip, 0.8),
-        Waypoint(np.array([target[0], target[1], z_carry]), p, grip, 1.2),
-        Waypoint(np.array([target[0], target[1], z_place]), p, grip, 0.8),
+        Waypoint(np.array([pos[0], pos[1], z_grasp]), g, CLOSED, 0.4),
+        Waypoint(np.array([pos[0], pos[1], z_carry]), g, CLOSED, 0.8),
+        Waypoint(np.array([target[0], target[1], z_carry]), p, CLOSED, 1.2),
+        Waypoint(np.array([target[0], target[1], z_place]), p, CLOSED, 0.8),
         Waypoint(np.array([target[0], target[1], z_place]), p, OPEN, 0.4),
         Waypoint(np.array([target[0], target[1], z_place + 0.08]), p, OPEN, 0.6),
     ]
