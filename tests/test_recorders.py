@@ -111,6 +111,27 @@ def test_round_trip_dataset_equals_what_the_sim_executed(recorded, tmp_path, vid
                 np.testing.assert_array_equal(got.astype(np.uint8), images[t][cam])
 
 
+def test_recording_goes_on_past_first_success_so_the_release_is_in_the_data(recorded):
+    """A pick-and-place succeeds as the fingers begin to open: the recording keeps going 1 s (or to the
+    demonstrator's end), so the opening and the lift away are recorded, and the outcome is the final state."""
+    from sim.scene import GRIPPER_MAX
+
+    out, results = recorded
+    rec = read_recording(results[0].path, topics=["/action"])
+    actions = np.stack([rec.topics["/action"].decode(i)["position"] for i in range(len(rec.topics["/action"].times))])
+    env = gym.make("colada/Kitchen-v0", skill=SKILL, obs_type="state")
+    env.reset(seed=results[0].seed)
+    success = [bool(env.step(a)[4]["is_success"]) for a in actions]
+    env.close()
+    first = success.index(True)
+    fps = 20
+    assert len(actions) - 1 - first >= fps // 2, "less than half a second recorded after the first success"
+    assert len(actions) - 1 - first <= fps, "recorded more than 1 s past the first success"
+    assert success[-1] and results[0].success
+    gripper = actions[:, -1]
+    assert gripper[first:].max() > 0.9 * GRIPPER_MAX > gripper[: first - 10].min(), "the release is not in the data"
+
+
 class _WithControls(Source):
     """Wraps a source and sends operator controls at given steps of each successive episode."""
 
