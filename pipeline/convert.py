@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 import tempfile
 import time
@@ -376,6 +377,10 @@ def convert(
             why = _same_features(features, feats)
             if why:
                 raise ConversionError(f"{ep.path}: does not match {first.path}: {why}")
+        if cfg.video:
+            # LeRobot encodes with SVT-AV1, whose library prints ~60 lines of its configuration per video
+            # to stderr; its own SVT_LOG variable keeps it to errors unless the user set it.
+            os.environ.setdefault("SVT_LOG", "1")
         _write(skill, target, [ep for ep, _ in episodes], features, topic_map, cfg, report)
     report.seconds = time.perf_counter() - t_start
     report.fps = episodes[0][0].fps if episodes else 0

@@ -12,6 +12,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import av.logging
 import imageio.v3 as iio
 import numpy as np
 import yaml
@@ -60,6 +61,9 @@ def _write_video(path: Path, frames: list[np.ndarray], fps: int = 20) -> None:
     if not frames:
         return
     tmp = path.with_name(f".partial-{path.name}")
+    # LeRobot's video encoding hands FFmpeg's log back to its default stderr printer at info level (its
+    # `restore_default_callback`), so every later encode would print the encoder's statistics: errors only.
+    av.logging.set_level(av.logging.ERROR)
     iio.imwrite(tmp, np.stack(frames), plugin="pyav", fps=fps, codec="libx264")
     tmp.replace(path)
 
