@@ -29,7 +29,8 @@ from rich.console import Console
 from rich.table import Table
 
 from pipeline.evaluate import EVAL_SEED, checkpoint_controller, evaluate, library_controller, wilson_interval
-from pipeline.pretrain import NEW_SKILLS, KitchenPretrainConfig, run_pretrain
+from pipeline.pretrain import (NEW_SKILLS, KitchenPretrainConfig, manifest_differences, manifest_path,
+                              prepare_datasets, run_pretrain)
 from pipeline.skill_library import SHIPPED_LIBRARY
 
 
@@ -127,23 +128,30 @@ def _lora_library(cfg: BenchSkillConfig) -> Path:
     return target
 
 
-def _act_base(cfg: BenchSkillConfig) -> Path:
-    """Stock ACT pretrained on the same skills, data and configuration (trained once, then kept)."""
-    base = cfg.out_dir / "act_base"
-    if not (base / "config.json").is_file():
-        run_pretrain(dataclasses.replace(cfg.pretrain, policy_type="act", act_dir=base))
-    return base
+def _act_base(cfg: BenchSkillConfig, console: Console) -> Path:
+    """Stock ACT pretrained on the same skills, data and configuration (trained once, then kept while its
+    manifest matches the pretraining configuration and datasets)."""
+    act_cfg = dataclasses.replace(cfg.pretrain, policy_type="act", act_dir=cfg.out_dir / "act_base")
+    differs = manifest_differences(manifest_path(act_cfg), act_cfg)
+    if (act_cfg.act_dir / "config.json").is_file() and differs:
+        console.log(f"stock ACT base in {act_cfg.act_dir} differs ({'; '.join(differs)}): pretraining it again")
+    if differs or not (act_cfg.act_dir / "config.json").is_file():
+        run_pretrain(act_cfg)
+    return act_cfg.act_dir
 
 
-def _check_same_pretraining(cfg: BenchSkillConfig, library: Path) -> None:
-    """The shipped base is only a fair starting point if it was pretrained with `cfg.pretrain`."""
-    manifest = json.loads((library / "_base" / "pretrain.json").read_text())["config"]
-    wanted = {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(cfg.pretrain).items()}
-    keys = ("skills", "episodes", "seed", "noise", "steps", "batch_size", "vision", "policy")
-    differs = [k for k in keys if k in manifest and json.loads(json.dumps(manifest[k])) != json.loads(json.dumps(wanted[k]))]
-    if differs:
-        raise ValueError(f"{library} was pretrained with a different configuration ({', '.join(differs)}); "
+def _check_same_pretraining(cfg: BenchSkillConfig, library: Path, console: Console) -> None:
+    """The shipped base is only a fair starting point if it was pretrained with `cfg.pretrain`'s settings
+    (refused otherwise) on datasets like the ones the stock ACT base trains on (warned otherwise: another
+    machine's recordings may differ by a frame)."""
+    pretrain_cfg = dataclasses.replace(cfg.pretrain, library=library)
+    differs = manifest_differences(manifest_path(pretrain_cfg), pretrain_cfg)
+    settings = [d for d in differs if not d.startswith("datasets/")]
+    if settings:
+        raise ValueError(f"{library} was pretrained with a different configuration ({', '.join(settings)}); "
                          f"pass --pretrain-lora to pretrain a matching ACT-LoRA base")
+    if differs:
+        console.log(f"[yellow]{library} was pretrained on datasets of another size: {'; '.join(differs)}")
 
 
 def _cell(successes: list[bool] | None) -> str:
@@ -172,8 +180,9 @@ def bench_skill(cfg: BenchSkillConfig = BenchSkillConfig(), console: Console | N
     cfg.out_dir.mkdir(parents=True, exist_ok=True)
     pretrained = list(cfg.pretrain.skills)
     lora = _lora_library(cfg)
-    _check_same_pretraining(cfg, lora)
-    act_base = _act_base(cfg)
+    prepare_datasets(cfg.pretrain)  # the stock ACT base's data, compared with the ACT-LoRA base's
+    _check_same_pretraining(cfg, lora, console)
+    act_base = _act_base(cfg, console)
     datasets = _new_skill_datasets(cfg)
     base_hash = SkillLibrary(lora).base_hash()
 

@@ -71,38 +71,83 @@ def _recordings(skill: str, cfg: KitchenPretrainConfig) -> Path:
     return folder
 
 
-def run_pretrain(cfg: KitchenPretrainConfig = KitchenPretrainConfig()) -> TrainResult:
-    """Record (if missing), convert (if missing) and pretrain; write `pretrain.json` beside the base."""
+def prepare_datasets(cfg: KitchenPretrainConfig) -> list[Path]:
+    """The pretraining datasets, recorded and converted where missing (successful episodes only)."""
     roots = []
     for skill in cfg.skills:
         root = Path(cfg.datasets_dir) / skill
         if not (root / "meta" / "info.json").is_file():
             convert(skill, _recordings(skill, cfg), ConvertConfig(datasets_dir=cfg.datasets_dir, only_success=True))
         roots.append(root)
+    return roots
+
+
+def run_pretrain(cfg: KitchenPretrainConfig = KitchenPretrainConfig()) -> TrainResult:
+    """Record (if missing), convert (if missing) and pretrain; write `pretrain.json` beside the base."""
+    roots = prepare_datasets(cfg)
     policy = {**(VISION_POLICY if cfg.vision else STATE_POLICY), **cfg.policy}
     train_cfg = PretrainConfig(dataset_roots=roots, library=cfg.library, policy=policy, steps=cfg.steps,
                                batch_size=cfg.batch_size, device=cfg.device, policy_type=cfg.policy_type,
                                output_dir=cfg.act_dir, observation_keys=None if cfg.vision else STATE_KEYS)
     result = pretrain(train_cfg)
-    if cfg.policy_type == "act_lora":
-        write_manifest(cfg)
+    write_manifest(cfg, result)
     return result
 
 
-def write_manifest(cfg: KitchenPretrainConfig) -> Path:
-    """The command, configuration, training figures and base hash, next to the base they describe."""
-    from pipeline.skill_library import SkillLibrary
+# What makes two pretrainings comparable: the settings below and the size of every skill's dataset (a
+# change of the recorder or the demonstrators shows in the frame counts).
+COMPARED_SETTINGS = ("skills", "episodes", "seed", "noise", "steps", "batch_size", "vision", "policy")
 
-    lib = SkillLibrary(cfg.library)
-    manifest = {
-        "command": "make pretrain",
+
+def dataset_sizes(cfg: KitchenPretrainConfig) -> dict[str, dict[str, int]]:
+    """Episodes and frames of each pretraining dataset, as LeRobot's `info.json` counts them."""
+    sizes = {}
+    for skill in cfg.skills:
+        info = json.loads((Path(cfg.datasets_dir) / skill / "meta" / "info.json").read_text())
+        sizes[skill] = {"episodes": info["total_episodes"], "frames": info["total_frames"]}
+    return sizes
+
+
+def manifest_path(cfg: KitchenPretrainConfig) -> Path:
+    """Where `pretrain.json` lies: beside the ACT-LoRA base, or in the stock ACT policy's folder."""
+    return (Path(cfg.library) / "_base" if cfg.policy_type == "act_lora" else Path(cfg.act_dir)) / "pretrain.json"
+
+
+def write_manifest(cfg: KitchenPretrainConfig, result: TrainResult) -> Path:
+    """The command, configuration, data, training figures and (ACT-LoRA) base hash, next to the policy."""
+    manifest: dict[str, Any] = {
+        "command": "make pretrain" + ("" if cfg.policy_type == "act_lora" else f" POLICY={cfg.policy_type}"),
         "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(cfg).items()},
-        "base_hash": lib.base_hash(),
-        "training": lib.base_info().get("pretraining", {}),
+        "datasets": dataset_sizes(cfg),
+        "training": {"steps": result.steps, "seconds": round(result.seconds, 1),
+                     "first_loss": result.first_loss, "final_loss": result.final_loss},
     }
-    path = lib.base_dir / "pretrain.json"
-    fd, tmp = tempfile.mkstemp(dir=lib.base_dir, suffix=".tmp")
+    if cfg.policy_type == "act_lora":
+        from pipeline.skill_library import SkillLibrary
+
+        lib = SkillLibrary(cfg.library)
+        manifest["base_hash"] = lib.base_hash()
+        manifest["training"] = lib.base_info().get("pretraining", manifest["training"])
+    path = manifest_path(cfg)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     with os.fdopen(fd, "w") as f:
         json.dump(manifest, f, indent=1)
     os.replace(tmp, path)
     return path
+
+
+def manifest_differences(path: Path, cfg: KitchenPretrainConfig) -> list[str]:
+    """What the pretraining recorded in the manifest at `path` did differently from `cfg` and its datasets
+    (empty: the same); a missing manifest is one difference."""
+    if not path.is_file():
+        return [f"no {path.name}"]
+    manifest = json.loads(path.read_text())
+    # JSON round trip on our side too: tuples become lists, as they were written.
+    wanted = json.loads(json.dumps({k: (str(v) if isinstance(v, Path) else v)
+                                    for k, v in dataclasses.asdict(cfg).items()}))
+    differs = [k for k in COMPARED_SETTINGS if k in manifest["config"] and manifest["config"][k] != wanted[k]]
+    if "datasets" in manifest:
+        sizes = dataset_sizes(cfg)
+        differs += [f"datasets/{s} ({manifest['datasets'].get(s)} then, {sizes[s]} now)"
+                    for s in cfg.skills if manifest["datasets"].get(s) != sizes[s]]
+    return differs

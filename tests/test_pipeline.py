@@ -10,7 +10,7 @@ import pytest
 from pipeline.agent.robot import Robot
 from pipeline.agent_robot import SimRobot, SimRobotConfig
 from pipeline.evaluate import PolicyController, evaluate, wilson_interval
-from pipeline.pretrain import KitchenPretrainConfig, run_pretrain
+from pipeline.pretrain import KitchenPretrainConfig, manifest_differences, manifest_path, run_pretrain
 from pipeline.skill_library import SkillLibrary
 
 TINY = {"dim_model": 32, "dim_feedforward": 64, "n_heads": 2, "n_encoder_layers": 1, "n_decoder_layers": 1,
@@ -42,6 +42,23 @@ def test_make_pretrain_pipeline(workspace: KitchenPretrainConfig) -> None:
         assert (workspace.datasets_dir / skill / "meta" / "info.json").is_file()
     manifest = (lib.base_dir / "pretrain.json").read_text()
     assert lib.base_hash() in manifest and '"command": "make pretrain"' in manifest
+    assert manifest_differences(manifest_path(workspace), workspace) == []
+
+
+def test_manifest_tells_a_base_trained_on_other_data(workspace: KitchenPretrainConfig, tmp_path: Path) -> None:
+    """Same settings, but place_bread's dataset now holds one episode fewer: the manifest says so."""
+    import dataclasses
+    import shutil
+
+    from pipeline.convert import ConvertConfig, convert
+
+    other = dataclasses.replace(workspace, datasets_dir=tmp_path / "datasets")
+    shutil.copytree(workspace.datasets_dir / "place_cheese", other.datasets_dir / "place_cheese")
+    convert("place_bread", sorted((workspace.recordings_dir / "place_bread").glob("*.mcap"))[:1],
+            ConvertConfig(datasets_dir=other.datasets_dir, only_success=True))
+    differs = manifest_differences(manifest_path(workspace), other)
+    assert len(differs) == 1 and differs[0].startswith("datasets/place_bread") and "'episodes': 1" in differs[0]
+    assert manifest_differences(tmp_path / "none.json", workspace) == ["no none.json"]
 
 
 def test_policy_rollouts_report_real_outcomes(workspace: KitchenPretrainConfig) -> None:
@@ -88,6 +105,7 @@ def test_sim_robot_learns_a_skill(workspace: KitchenPretrainConfig, tmp_path: Pa
 def test_bench_skill_table(workspace: KitchenPretrainConfig, tmp_path: Path) -> None:
     """`make bench-skill` on a tiny configuration: both policies pretrained on the same data, one new skill
     learned from one demonstration, every cell from real rollouts; ACT-LoRA's base stays bitwise the same."""
+    import dataclasses
     import json
 
     from pipeline.bench_skill import BenchSkillConfig, bench_skill
@@ -104,6 +122,8 @@ def test_bench_skill_table(workspace: KitchenPretrainConfig, tmp_path: Path) -> 
     assert set(report["finetune_seconds"]) == {"act_lora apply_butter", "act apply_butter"}
     assert json.loads((cfg.out_dir / "bench_skill.json").read_text())["success"] == report["success"]
     assert (cfg.out_dir / "act_base" / "config.json").is_file()  # the stock ACT baseline, pretrained here
+    act_cfg = dataclasses.replace(workspace, policy_type="act", act_dir=cfg.out_dir / "act_base")
+    assert manifest_differences(manifest_path(act_cfg), act_cfg) == []  # so a second run keeps it
     assert (cfg.out_dir / "act_after_apply_butter" / "model.safetensors").is_file()
 
 
