@@ -28,6 +28,8 @@ import numpy as np
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+from pipeline.video_backend import video_backend
+
 FPS = 20
 CAMERAS = ("front", "top", "wrist")
 ENV_DIM = 7
@@ -197,7 +199,7 @@ def run(cfg: BenchConfig) -> list[tuple[str, str, str, str]]:
                                 library=lib.root, steps=2, batch_size=cfg.batch_size))
     lora_policy, pre, _ = lib.load_policy()
     config = lora_policy.config
-    ds = LeRobotDataset("local/pick_cup", root=datasets / "pick_cup")
+    ds = LeRobotDataset("local/pick_cup", root=datasets / "pick_cup", video_backend=video_backend())
     batch = pre(torch.utils.data.default_collate([ds[0]]))
     batch.pop("task")
 

@@ -38,12 +38,14 @@ def push(
     """Upload datasets/<skill> to the dataset repo ``repo_id``; returns the repo URL."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    from pipeline.video_backend import video_backend
+
     check_skill(skill)
     _check_repo_id(repo_id)
     root = Path(datasets_dir) / skill
     if not (root / "meta" / "info.json").is_file():
         raise FileNotFoundError(f"{root}: no LeRobot dataset here (run `colada convert {skill}` first)")
-    ds = LeRobotDataset(repo_id, root=root)  # reads the finalized dataset; fails on a half-written one
+    ds = LeRobotDataset(repo_id, root=root, video_backend=video_backend())  # reads the finalized dataset; fails on a half-written one
     write_card(root, skill)
     ds.push_to_hub(branch=branch, tags=["colada", skill], license=license, private=private, push_videos=push_videos,
                    dataset_description=card_summary(root, skill))
@@ -63,6 +65,8 @@ def pull(
     """Download dataset repo ``repo_id`` into datasets/<skill> (skill defaults to the repo's name)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    from pipeline.video_backend import video_backend
+
     _check_repo_id(repo_id)
     skill = check_skill(skill or repo_id.split("/")[1])
     datasets_dir = Path(datasets_dir)
@@ -75,7 +79,7 @@ def pull(
         work = tmp / skill
         snapshot_download(repo_id, repo_type="dataset", revision=revision, local_dir=work)
         shutil.rmtree(work / ".cache", ignore_errors=True)  # huggingface_hub's download bookkeeping
-        ds = LeRobotDataset(repo_id, root=work)  # a repo that is not a LeRobot dataset fails here
+        ds = LeRobotDataset(repo_id, root=work, video_backend=video_backend())  # a repo that is not a LeRobot dataset fails here
         if target.exists():
             target.rename(tmp / f"{skill}.old")
         work.rename(target)

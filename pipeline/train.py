@@ -34,6 +34,7 @@ from lerobot.utils.feature_utils import dataset_to_policy_features
 from tqdm.auto import tqdm
 
 from lerobot_policy_act_lora import ActLoraConfig, ActLoraPolicy, validate_skill_name
+from pipeline.video_backend import video_backend
 from pipeline.skill_library import SkillLibrary, SkillLibraryError
 
 POLICY_TYPES = ("act_lora", "act")
@@ -69,7 +70,7 @@ def open_skill_dataset(root: Path, chunk_size: int | None = None) -> LeRobotData
     delta = None
     if chunk_size:
         delta = {"action": [i / meta.fps for i in range(chunk_size)]}
-    return LeRobotDataset(f"local/{root.name}", root=root, delta_timestamps=delta)
+    return LeRobotDataset(f"local/{root.name}", root=root, delta_timestamps=delta, video_backend=video_backend())
 
 
 def frame_tensors(ds: LeRobotDataset, keys: list[str], chunk_size: int) -> dict[str, torch.Tensor]:

@@ -181,6 +181,8 @@ def load_dataset_episode(skill: str, episode: int, datasets_dir: str | Path = "d
     """Episode `episode` of the LeRobot dataset `datasets_dir/skill`."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
 
+    from pipeline.video_backend import video_backend
+
     root = Path(datasets_dir) / skill
     if not (root / "meta" / "info.json").is_file():
         parent = Path(datasets_dir)
@@ -191,7 +193,7 @@ def load_dataset_episode(skill: str, episode: int, datasets_dir: str | Path = "d
     if not 0 <= episode < meta.total_episodes:
         raise VizInputError(f"dataset {root} has no episode {episode}: it has {meta.total_episodes} "
                             f"episode(s), indices 0..{meta.total_episodes - 1}")
-    ds = LeRobotDataset(f"local/{skill}", root=root, episodes=[episode])
+    ds = LeRobotDataset(f"local/{skill}", root=root, episodes=[episode], video_backend=video_backend())
     feats = meta.features
     cams = [k for k in feats if k.startswith("observation.images.")]
     columns: dict[str, list] = {k: [] for k in ("frame_index", "observation.state", "action",

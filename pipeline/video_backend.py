@@ -1,0 +1,22 @@
+"""The video decoder for LeRobot datasets: torchcodec when its FFmpeg libraries load, else PyAV.
+
+This is LeRobot's own choice (`get_safe_default_video_backend`), made once per process: LeRobot makes it
+for every dataset it opens and, on a machine without system FFmpeg libraries, logs torchcodec's whole
+load error each time (about 110 lines, one traceback per FFmpeg version it tried)."""
+
+from __future__ import annotations
+
+import functools
+import logging
+
+
+@functools.cache
+def video_backend() -> str:
+    """"torchcodec" or "pyav", for `LeRobotDataset(..., video_backend=...)`."""
+    try:
+        import torchcodec.decoders  # noqa: F401 - loads libtorchcodec and FFmpeg's libraries
+    except (ImportError, OSError, RuntimeError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        logging.getLogger(__name__).info("torchcodec cannot be used (%s): decoding videos with PyAV", first)
+        return "pyav"
+    return "torchcodec"
