@@ -42,6 +42,7 @@ ON_BOARD: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]
     "bread_top": ((0.0, 0.0, 0.0), (0.012, 0.012, 0.3)),
     "cheese_block": ((0.105, 0.0, 0.0), (0.008, 0.008, 0.2)),
 }
+CONTACTLESS_TOOLS = ("knife", "shaker")  # no geom of theirs collides (the spatula's blade does)
 TOOL_PARK = {"spatula": (0.10, 0.42), "knife": (0.20, 0.42), "shaker": (0.30, 0.42)}
 
 BUTTER_LOAD_DEPTH = 0.004  # blade bottom below dish top + this -> spatula loaded
@@ -223,6 +224,10 @@ class Kitchen:
         x, y = TOOL_PARK[tool]
         # Lying on the table, handle along y: rotate the tool's z axis onto the world's y axis.
         self._put(tool, (x, y), 0.012, 0.0, quat=np.array([math.cos(-math.pi / 4), math.sin(-math.pi / 4), 0, 0]))
+        if tool in CONTACTLESS_TOOLS:
+            # Weightless while parked, as in the hand: with no contacts they would fall through the table
+            # for ever, and their falling height, part of the environment state, would be a clock.
+            self.model.body_gravcomp[self._body[tool]] = 1.0
 
     def _park_pepper(self) -> None:
         """Unreleased pepper waits under the table, weightless and apart (no contacts, no cost)."""

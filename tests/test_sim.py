@@ -40,6 +40,24 @@ def test_expert_succeeds(kitchen: Kitchen, skill: str) -> None:
 
 
 @pytest.mark.parametrize("skill", list(SKILLS))
+def test_environment_state_is_still_while_the_robot_is(kitchen: Kitchen, skill: str) -> None:
+    """With the arm holding still, no object moves after the first second: a parked tool falling through
+    the table would turn its height into a clock in every dataset's `observation.environment_state`."""
+    spec = SKILLS[skill]
+    kitchen.reset(3, skill, spec.preconditions)
+    hold = kitchen.joint_state()
+    for _ in range(20):
+        kitchen.step(hold)
+    before = kitchen.environment_state()
+    for _ in range(60):
+        kitchen.step(hold)
+    moved = np.abs(kitchen.environment_state() - before)
+    names = Kitchen.environment_state_names()
+    assert moved.max() < 1e-3, f"{skill}: moving with the robot still: " + ", ".join(
+        f"{names[i]} by {moved[i]:.3f}" for i in np.flatnonzero(moved >= 1e-3))
+
+
+@pytest.mark.parametrize("skill", list(SKILLS))
 def test_do_nothing_fails(kitchen: Kitchen, skill: str) -> None:
     spec = SKILLS[skill]
     kitchen.reset(3, skill, spec.preconditions)
