@@ -3,6 +3,7 @@ only when asked and when a display exists; the web viewer on loopback (127.0.0.1
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -42,6 +43,9 @@ def finish(rec: rr.RecordingStream, blueprint: rrb.Blueprint, name: str, cfg: Vi
         except rc.NoDisplayError as e:
             print(f"viz: {e}", file=sys.stderr, flush=True)
     if cfg.serve:
+        # Ctrl-C stops it even when this process inherited SIGINT ignored (a job started in the
+        # background by a non-interactive shell does), which would leave Python without its handler.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         proc = rc.serve(path, cfg.web_port, cfg.grpc_port)
         print(f"viz: web viewer on {rc.serve_url(cfg.web_port, cfg.grpc_port)} (loopback only); Ctrl-C stops it",
               flush=True)
