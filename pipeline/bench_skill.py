@@ -133,9 +133,10 @@ def _act_base(cfg: BenchSkillConfig, console: Console) -> Path:
     manifest matches the pretraining configuration and datasets)."""
     act_cfg = dataclasses.replace(cfg.pretrain, policy_type="act", act_dir=cfg.out_dir / "act_base")
     differs = manifest_differences(manifest_path(act_cfg), act_cfg)
-    if (act_cfg.act_dir / "config.json").is_file() and differs:
+    trained = (act_cfg.act_dir / "config.json").is_file()
+    if trained and differs:
         console.log(f"stock ACT base in {act_cfg.act_dir} differs ({'; '.join(differs)}): pretraining it again")
-    if differs or not (act_cfg.act_dir / "config.json").is_file():
+    if differs or not trained:
         run_pretrain(act_cfg)
     return act_cfg.act_dir
 

@@ -16,6 +16,7 @@ from huggingface_hub import snapshot_download
 
 from recorders.session import check_skill
 from pipeline.dataset_card import card_summary, write_card
+from pipeline.video_backend import video_backend
 
 
 def _check_repo_id(repo_id: str) -> str:
@@ -37,8 +38,6 @@ def push(
 ) -> str:
     """Upload datasets/<skill> to the dataset repo ``repo_id``; returns the repo URL."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    from pipeline.video_backend import video_backend
 
     check_skill(skill)
     _check_repo_id(repo_id)
@@ -64,8 +63,6 @@ def pull(
 ) -> Path:
     """Download dataset repo ``repo_id`` into datasets/<skill> (skill defaults to the repo's name)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    from pipeline.video_backend import video_backend
 
     _check_repo_id(repo_id)
     skill = check_skill(skill or repo_id.split("/")[1])

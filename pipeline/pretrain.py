@@ -108,6 +108,11 @@ def dataset_sizes(cfg: KitchenPretrainConfig) -> dict[str, dict[str, int]]:
     return sizes
 
 
+def _config_record(cfg: KitchenPretrainConfig) -> dict[str, Any]:
+    """The configuration as the manifest stores it (paths as strings)."""
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(cfg).items()}
+
+
 def manifest_path(cfg: KitchenPretrainConfig) -> Path:
     """Where `pretrain.json` lies: beside the ACT-LoRA base, or in the stock ACT policy's folder."""
     return (Path(cfg.library) / "_base" if cfg.policy_type == "act_lora" else Path(cfg.act_dir)) / "pretrain.json"
@@ -117,7 +122,7 @@ def write_manifest(cfg: KitchenPretrainConfig, result: TrainResult) -> Path:
     """The command, configuration, data, training figures and (ACT-LoRA) base hash, next to the policy."""
     manifest: dict[str, Any] = {
         "command": "make pretrain" + ("" if cfg.policy_type == "act_lora" else f" POLICY={cfg.policy_type}"),
-        "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(cfg).items()},
+        "config": _config_record(cfg),
         "datasets": dataset_sizes(cfg),
         "training": {"steps": result.steps, "seconds": round(result.seconds, 1),
                      "first_loss": result.first_loss, "final_loss": result.final_loss},
@@ -142,9 +147,7 @@ def manifest_differences(path: Path, cfg: KitchenPretrainConfig) -> list[str]:
     if not path.is_file():
         return [f"no {path.name}"]
     manifest = json.loads(path.read_text())
-    # JSON round trip on our side too: tuples become lists, as they were written.
-    wanted = json.loads(json.dumps({k: (str(v) if isinstance(v, Path) else v)
-                                    for k, v in dataclasses.asdict(cfg).items()}))
+    wanted = json.loads(json.dumps(_config_record(cfg)))  # as read back: tuples become lists
     differs = [k for k in COMPARED_SETTINGS if k in manifest["config"] and manifest["config"][k] != wanted[k]]
     if "datasets" in manifest:
         sizes = dataset_sizes(cfg)

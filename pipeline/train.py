@@ -34,8 +34,8 @@ from lerobot.utils.feature_utils import dataset_to_policy_features
 from tqdm.auto import tqdm
 
 from lerobot_policy_act_lora import ActLoraConfig, ActLoraPolicy, validate_skill_name
-from pipeline.video_backend import video_backend
 from pipeline.skill_library import SkillLibrary, SkillLibraryError
+from pipeline.video_backend import video_backend
 
 POLICY_TYPES = ("act_lora", "act")
 

@@ -16,7 +16,8 @@ def video_backend() -> str:
     try:
         import torchcodec.decoders  # noqa: F401 - loads libtorchcodec and FFmpeg's libraries
     except (ImportError, OSError, RuntimeError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        message = str(exc).strip()
+        first = message.splitlines()[0] if message else type(exc).__name__
         logging.getLogger(__name__).info("torchcodec cannot be used (%s): decoding videos with PyAV", first)
         return "pyav"
     return "torchcodec"

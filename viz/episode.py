@@ -19,6 +19,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from tqdm.auto import tqdm
 
+from pipeline.video_backend import video_backend
 from viz import rerun_compat as rc
 from viz.scene3d import ProgressReplay, SceneLogger
 
@@ -180,8 +181,6 @@ def episode_blueprint(root: str, cameras: Sequence[str]) -> rrb.Blueprint:
 def load_dataset_episode(skill: str, episode: int, datasets_dir: str | Path = "datasets") -> EpisodeData:
     """Episode `episode` of the LeRobot dataset `datasets_dir/skill`."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
-
-    from pipeline.video_backend import video_backend
 
     root = Path(datasets_dir) / skill
     if not (root / "meta" / "info.json").is_file():
