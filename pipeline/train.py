@@ -33,7 +33,8 @@ from lerobot.policies.factory import make_pre_post_processors
 from lerobot.utils.feature_utils import dataset_to_policy_features
 from tqdm.auto import tqdm
 
-from lerobot_policy_act_lora import ActLoraConfig, ActLoraPolicy, validate_skill_name
+from lerobot_policy_act_lora import (NORMALIZATION_WITH_ENV, ActLoraConfig, ActLoraPolicy, floor_environment_stats,
+                                     validate_skill_name)
 from pipeline.skill_library import SkillLibrary, SkillLibraryError
 from pipeline.video_backend import video_backend
 
@@ -196,6 +197,9 @@ class PretrainConfig:
         observation_keys: Observation features the policy reads (None: all the datasets have). E.g.
             ("observation.state", "observation.environment_state") makes a policy that reads no camera; it
             trains from in-memory tensors without decoding any video.
+        env_std_floor: Environment-state dimensions whose std is below this stay in raw units, the others
+            are standardised (see `ActLoraConfig.env_std_floor`); the stock ACT baseline gets the same
+            inputs, so the two differ only in how they learn.
         seed: Seed for init and sampling.
         device: "cpu" or "cuda".
     """
@@ -209,12 +213,14 @@ class PretrainConfig:
     batch_size: int = 16
     num_workers: int = 0
     observation_keys: tuple[str, ...] | None = None
+    env_std_floor: float = ActLoraConfig.env_std_floor
     seed: int = 0
     device: str = "cpu"
 
 
 def make_policy_config(meta: LeRobotDatasetMetadata, policy_type: str, overrides: dict, device: str,
-                       observation_keys: tuple[str, ...] | None = None) -> ACTConfig:
+                       observation_keys: tuple[str, ...] | None = None,
+                       env_std_floor: float = ActLoraConfig.env_std_floor) -> ACTConfig:
     if policy_type not in POLICY_TYPES:
         raise ValueError(f"policy_type must be one of {POLICY_TYPES}, got {policy_type!r}.")
     inputs, outputs = split_features(meta)
@@ -224,7 +230,10 @@ def make_policy_config(meta: LeRobotDatasetMetadata, policy_type: str, overrides
             raise DatasetError(f"observation_keys {unknown} are not features of the dataset ({sorted(inputs)}).")
         inputs = {k: f for k, f in inputs.items() if k in observation_keys}
     cls = ActLoraConfig if policy_type == "act_lora" else ACTConfig
-    kwargs = {"pretrained_backbone_weights": None, **overrides} if cls is ACTConfig else dict(overrides)
+    if cls is ACTConfig:
+        kwargs = {"pretrained_backbone_weights": None, "normalization_mapping": dict(NORMALIZATION_WITH_ENV), **overrides}
+    else:
+        kwargs = {"env_std_floor": env_std_floor, **overrides}
     return cls(input_features=inputs, output_features=outputs, device=device, **kwargs)
 
 
@@ -236,7 +245,8 @@ def pretrain(cfg: PretrainConfig) -> TrainResult:
     roots = [Path(r) for r in cfg.dataset_roots]
     skills = [validate_skill_name(r.name) for r in roots]
     probe = open_skill_dataset(roots[0])
-    config = make_policy_config(probe.meta, cfg.policy_type, cfg.policy, cfg.device, cfg.observation_keys)
+    config = make_policy_config(probe.meta, cfg.policy_type, cfg.policy, cfg.device, cfg.observation_keys,
+                                cfg.env_std_floor)
     datasets = [open_skill_dataset(r, config.chunk_size) for r in roots]
     for ds, root in zip(datasets, roots):
         check_features(ds.meta, config, root)
@@ -244,7 +254,9 @@ def pretrain(cfg: PretrainConfig) -> TrainResult:
     if isinstance(config, ActLoraConfig):
         config.skills = {s: dataset_task(ds) for s, ds in zip(skills, datasets)}
         policy = ActLoraPolicy(config)
-    else:
+    else:  # ACT-LoRA's processor factory floors the stats itself; LeRobot's ACT one does not
+        env_keys = [k for k, f in config.input_features.items() if f.type is FeatureType.ENV]
+        stats = floor_environment_stats(stats, env_keys, cfg.env_std_floor)
         policy = ACTPolicy(config)
     policy.to(cfg.device)
     pre, post = make_pre_post_processors(config, dataset_stats=stats)

@@ -219,3 +219,24 @@ def test_kitchen_default_adapter_is_at_most_two_percent_of_the_base():
     adapter = sum(p.numel() for p in policy.adapter_parameters("pour_pepper").values())
     base = sum(t.numel() for t in policy.base_state_dict().values())
     assert adapter / base <= 0.02, (adapter, base)
+
+
+def test_environment_state_is_standardised_except_where_pretraining_never_moved_it():
+    """LeRobot's ACT leaves `observation.environment_state` (type ENV) in raw units, where a centimetre
+    of object motion is an input change of 0.01. ACT-LoRA standardises it; a dimension whose
+    pretraining std is below the floor (a parked tool, a skill's progress no pretraining skill made)
+    passes raw rather than divided by ~0."""
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    features = {"observation.state": PolicyFeature(FeatureType.STATE, (2,)),
+                "observation.environment_state": PolicyFeature(FeatureType.ENV, (3,))}
+    cfg = ActLoraConfig(**TINY_POLICY_KWARGS, input_features=features,
+                        output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))})
+    stats = {"observation.state": {"mean": [0.0, 0.0], "std": [1.0, 1.0]},
+             "observation.environment_state": {"mean": [0.40, 0.012, 0.25], "std": [0.01, 1e-6, 0.0]},
+             "action": {"mean": [0.0, 0.0], "std": [1.0, 1.0]}}
+    pre, _ = make_pre_post_processors(cfg, dataset_stats=stats)
+    env = torch.tensor([[0.42, 0.012 + 1e-4, 0.75]])  # 2 cm off; jitter 100x its std; a new skill's 0.5
+    out = pre({"observation.state": torch.zeros(1, 2), "observation.environment_state": env,
+               "task": ["t"]})["observation.environment_state"]
+    assert torch.allclose(out, torch.tensor([[2.0, 0.012 + 1e-4, 0.75]]), atol=1e-4)

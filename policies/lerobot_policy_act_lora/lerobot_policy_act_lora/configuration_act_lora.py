@@ -10,11 +10,18 @@ import re
 from dataclasses import dataclass, field
 
 from lerobot.configs import PreTrainedConfig
+from lerobot.configs.types import NormalizationMode
 from lerobot.policies.act.configuration_act import ACTConfig
 
 # Adapter names become keys of torch ModuleDicts and folder names in the skill library:
 # lower-case letters, digits, "_" and "-", starting with a letter or digit (no ".", "/", "..").
 SKILL_NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
+
+# ACT's normalisation plus the environment state (ACT's mapping has no ENV entry: raw units).
+NORMALIZATION_WITH_ENV: dict[str, NormalizationMode] = {
+    "VISUAL": NormalizationMode.MEAN_STD, "STATE": NormalizationMode.MEAN_STD,
+    "ENV": NormalizationMode.MEAN_STD, "ACTION": NormalizationMode.MEAN_STD,
+}
 
 
 def skill_slug(text: str) -> str:
@@ -48,6 +55,15 @@ class ActLoraConfig(ACTConfig):
             dataset's tasks when empty and a dataset is given (`lerobot-train`), one adapter per task.
         train_base: True (pretraining): the shared base and every adapter train together, each sample
             through its own skill's adapter. False: only adapters train (see `ActLoraPolicy.set_trainable`).
+        normalization_mapping: ACT's, plus `ENV` standardised. LeRobot's ACT leaves
+            `observation.environment_state` in raw units: object positions that vary by a centimetre
+            reach the network as changes of 0.01 beside unit-variance joints, and the policy all but
+            ignores where the objects are (its grasps landed 1-3 cm off).
+        env_std_floor: Environment-state dimensions whose pretraining std is below this stay in raw units
+            (mean 0, std 1) instead of being divided by a near-zero std: a dimension the pretraining data
+            never moved (a parked tool's height, the butter coverage before any skill spreads butter)
+            would otherwise turn physics jitter, or a new skill's first change of it, into inputs of
+            thousands (see `processor_act_lora.floor_environment_stats`).
     """
 
     n_obs_steps: int = 1
@@ -73,9 +89,13 @@ class ActLoraConfig(ACTConfig):
     lora_vae_encoder: bool = True
     skills: dict[str, str] = field(default_factory=dict)
     train_base: bool = True
+    normalization_mapping: dict[str, NormalizationMode] = field(default_factory=lambda: dict(NORMALIZATION_WITH_ENV))
+    env_std_floor: float = 1e-3
 
     def __post_init__(self):
         super().__post_init__()
+        if self.env_std_floor < 0:
+            raise ValueError(f"`env_std_floor` must be >= 0, got {self.env_std_floor}.")
         if self.lora_r < 1:
             raise ValueError(f"`lora_r` must be >= 1, got {self.lora_r}.")
         for name in self.skills:
