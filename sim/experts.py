@@ -97,12 +97,21 @@ def _grasp_z(center_z: float, half_height: float) -> float:
     return center_z - half_height + 0.0015 + FINGERTIP
 
 
+ROUND_ITEMS = ("tomato",)  # any finger axis fits a cylinder: its yaw does not matter
+
+
 def _grasp_yaw(k: Kitchen, item: str) -> float:
     """Of the two finger axes that fit the item's sides, the one whose open fingers land farthest
-    from the neighbouring objects (e.g. along the board's short side, away from the cheese block)."""
+    from the neighbouring objects (e.g. along the board's short side, away from the cheese block).
+
+    The yaw is a continuous function of the item's yaw: the two-finger hand looks the same turned by
+    pi, so wrapping the crossed axis into [-pi/2, pi/2) would flip the wrist by pi whenever the
+    item's yaw changed sign (bread at +2 deg: grasp at -88 deg; at -2 deg: +88 deg), and a policy
+    learning from such demonstrations averages the two wrist angles into a grasp 90 deg off."""
     pos, quat = k.object_pose(item)
+    item_yaw = 0.0 if item in ROUND_ITEMS else _quarter(yaw_of(quat))
     best, best_clearance = 0.0, -1.0
-    for yaw in (_quarter(yaw_of(quat)), _half(_quarter(yaw_of(quat)) + math.pi / 2)):
+    for yaw in (item_yaw, item_yaw + math.pi / 2):
         axis = np.array([math.cos(yaw), math.sin(yaw)]) * (OPEN / 2 + 0.006)
         fingers = [pos[:2] + axis, pos[:2] - axis]
         others = [k.object_pose(o)[0][:2] for o in scene.OBJECTS if o not in (item, "board", "plate")]

@@ -10,8 +10,8 @@ import pytest
 import sim
 from sim.bench import expert_episode
 from sim.env import KitchenEnv
-from sim.experts import make_expert
-from sim.kitchen import InvalidActionError, Kitchen
+from sim.experts import PLACE_ITEMS, make_expert, plan_skill
+from sim.kitchen import InvalidActionError, Kitchen, yaw_of
 from sim.skills import SKILLS, UnknownSkillError, get_skill
 from sim.tasks import TASKS, expert_controller, run_task
 
@@ -181,3 +181,22 @@ def test_lerobot_env_plugin() -> None:
     obs, _, _, _, info = vec.step(obs["agent_pos"])
     assert "is_success" in info
     vec.close()
+
+
+@pytest.mark.parametrize("skill", ["place_bread", "place_top_bread", "place_lettuce"])
+def test_expert_grasp_turns_with_the_item_without_jumps(kitchen: Kitchen, skill: str) -> None:
+    """The demonstrated grasp is a continuous function of the item's yaw. A two-finger hand looks the
+    same turned by pi, and the expert once wrapped the crossed finger axis into [-pi/2, pi/2): the
+    wrist then flipped by pi whenever the bread's yaw changed sign, and the policy learning from those
+    demonstrations averaged the two wrist angles into grasps far off the bread."""
+    pairs = []
+    for seed in range(1000, 1040):
+        kitchen.reset(seed, skill, get_skill(skill).preconditions)
+        item_yaw = yaw_of(kitchen.object_pose(PLACE_ITEMS[skill])[1])
+        grasp = plan_skill(skill, kitchen, np.random.default_rng(0))[1].rotation  # the descent onto the item
+        pairs.append((item_yaw, np.arctan2(grasp[1, 0], grasp[0, 0])))  # the hand's x axis, full circle
+    pairs.sort()
+    turns = np.diff([g for _, g in pairs])
+    jumps = np.abs((turns + np.pi) % (2 * np.pi) - np.pi)
+    item_steps = np.diff([y for y, _ in pairs])
+    assert jumps.max() < 0.2 + item_steps.max(), (np.degrees(jumps.max()), np.degrees(item_steps.max()))
