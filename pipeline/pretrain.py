@@ -24,9 +24,12 @@ PRETRAIN_SKILLS = tuple(s for s in SKILLS if s not in NEW_SKILLS)
 # The CPU configuration: the policy reads the arm's joints and the kitchen's object state, no camera.
 # An image backbone (ResNet-18, 45 MB) alone exceeds the 20 MB a shipped base may take, and training
 # ACT on three 96x96 cameras to useful success takes hours on 2 cores (see README, "ACT-LoRA").
+# No CVAE: on scripted demonstrations its posterior collapsed (KL 0.000 after 10000 steps, so z carried
+# nothing), while its encoder took 60% of each step (187 -> 79 ms); no dropout: the base underfits (2 cm
+# TCP error at the grasp on its own training frames), it does not overfit.
 STATE_POLICY: dict[str, Any] = {
     "dim_model": 256, "dim_feedforward": 512, "n_encoder_layers": 3, "n_decoder_layers": 1,
-    "n_vae_encoder_layers": 2, "chunk_size": 20, "n_action_steps": 10,
+    "use_vae": False, "dropout": 0.0, "chunk_size": 20, "n_action_steps": 10,
 }
 STATE_KEYS = ("observation.state", "observation.environment_state")
 # The GPU configuration: the paper's visuomotor ACT-LoRA on all three cameras.
@@ -50,13 +53,19 @@ class KitchenPretrainConfig:
     recordings_dir: Path = Path("recordings")
     datasets_dir: Path = Path("datasets")
     library: Path = Path("skills")
-    steps: int = 10000
+    steps: int = 20000
     batch_size: int = 32
     vision: bool = False
     """True: the GPU configuration (three cameras); False: the CPU state configuration."""
     device: str = "cpu"
     policy: dict[str, Any] = field(default_factory=dict)
     """Extra overrides of the policy configuration."""
+    cosine_decay: bool = True
+    """Anneal the learning rate to 0 over the steps: at 4000 steps the base's TCP came within 5-7 mm of
+    its training grasps, nearer than at 20000 steps of ACT's constant rate (8 mm)."""
+    env_std_floor: float = PretrainConfig.env_std_floor
+    """Environment-state dimensions that vary less than this in the pretraining data stay in raw units;
+    the others (object positions and yaws) are standardised (`ActLoraConfig.env_std_floor`)."""
     policy_type: str = "act_lora"
     """"act_lora" (the shared base + one adapter per skill, into `library`) or "act" (the stock ACT
     baseline, one policy for every skill, into `act_dir`)."""
@@ -88,7 +97,8 @@ def run_pretrain(cfg: KitchenPretrainConfig = KitchenPretrainConfig()) -> TrainR
     policy = {**(VISION_POLICY if cfg.vision else STATE_POLICY), **cfg.policy}
     train_cfg = PretrainConfig(dataset_roots=roots, library=cfg.library, policy=policy, steps=cfg.steps,
                                batch_size=cfg.batch_size, device=cfg.device, policy_type=cfg.policy_type,
-                               output_dir=cfg.act_dir, observation_keys=None if cfg.vision else STATE_KEYS)
+                               output_dir=cfg.act_dir, observation_keys=None if cfg.vision else STATE_KEYS,
+                               env_std_floor=cfg.env_std_floor, cosine_decay=cfg.cosine_decay)
     result = pretrain(train_cfg)
     write_manifest(cfg, result)
     return result
@@ -96,7 +106,8 @@ def run_pretrain(cfg: KitchenPretrainConfig = KitchenPretrainConfig()) -> TrainR
 
 # What makes two pretrainings comparable: the settings below and the size of every skill's dataset (a
 # change of the recorder or the demonstrators shows in the frame counts).
-COMPARED_SETTINGS = ("skills", "episodes", "seed", "noise", "steps", "batch_size", "vision", "policy")
+COMPARED_SETTINGS = ("skills", "episodes", "seed", "noise", "steps", "batch_size", "vision", "policy", "env_std_floor",
+                     "cosine_decay")
 
 
 def dataset_sizes(cfg: KitchenPretrainConfig) -> dict[str, dict[str, int]]:
@@ -148,7 +159,8 @@ def manifest_differences(path: Path, cfg: KitchenPretrainConfig) -> list[str]:
         return [f"no {path.name}"]
     manifest = json.loads(path.read_text())
     wanted = json.loads(json.dumps(_config_record(cfg)))  # as read back: tuples become lists
-    differs = [k for k in COMPARED_SETTINGS if k in manifest["config"] and manifest["config"][k] != wanted[k]]
+    # A setting the manifest lacks is one added since: that pretraining ran with the code before it.
+    differs = [k for k in COMPARED_SETTINGS if manifest["config"].get(k, ...) != wanted[k]]
     if "datasets" in manifest:
         sizes = dataset_sizes(cfg)
         differs += [f"datasets/{s} ({manifest['datasets'].get(s)} then, {sizes[s]} now)"

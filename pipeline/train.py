@@ -148,9 +148,11 @@ class TrainResult:
 
 
 def _train_loop(policy, next_batch: Callable[[int], dict], steps: int, optimizer, desc: str,
-                grad_clip: float = 10.0) -> TrainResult:
-    """Plain supervised loop with a tqdm bar showing the loss (first step excluded from step timing)."""
+                grad_clip: float = 10.0, cosine_decay: bool = False) -> TrainResult:
+    """Plain supervised loop with a tqdm bar showing the loss (first step excluded from step timing);
+    `cosine_decay` anneals the learning rate to 0 over the steps."""
     policy.train()
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, steps) if cosine_decay else None
     params = [p for g in optimizer.param_groups for p in g["params"]]
     losses: list[float] = []
     start = time.perf_counter()
@@ -162,6 +164,8 @@ def _train_loop(policy, next_batch: Callable[[int], dict], steps: int, optimizer
         loss.backward()
         torch.nn.utils.clip_grad_norm_(params, grad_clip)
         optimizer.step()
+        if schedule is not None:
+            schedule.step()
         losses.append(loss.item())
         if step == 0:
             t1 = time.perf_counter()
@@ -200,6 +204,8 @@ class PretrainConfig:
         env_std_floor: Environment-state dimensions whose std is below this stay in raw units, the others
             are standardised (see `ActLoraConfig.env_std_floor`); the stock ACT baseline gets the same
             inputs, so the two differ only in how they learn.
+        cosine_decay: Anneal the learning rate to 0 over the steps (cosine) rather than keep ACT's constant
+            rate.
         seed: Seed for init and sampling.
         device: "cpu" or "cuda".
     """
@@ -214,6 +220,7 @@ class PretrainConfig:
     num_workers: int = 0
     observation_keys: tuple[str, ...] | None = None
     env_std_floor: float = ActLoraConfig.env_std_floor
+    cosine_decay: bool = False
     seed: int = 0
     device: str = "cpu"
 
@@ -277,7 +284,8 @@ def pretrain(cfg: PretrainConfig) -> TrainResult:
             return {**{k: v[idx].to(cfg.device) for k, v in caches[i].items()},
                     "task": [dataset_task(datasets[i])] * cfg.batch_size}
 
-    result = _train_loop(policy, next_batch, cfg.steps, _optimizer(policy), f"pretrain {cfg.policy_type}")
+    result = _train_loop(policy, next_batch, cfg.steps, _optimizer(policy), f"pretrain {cfg.policy_type}",
+                         cosine_decay=cfg.cosine_decay)
     info = {"skills": skills, "datasets": [str(r) for r in roots], "steps": cfg.steps,
             "batch_size": cfg.batch_size, "seconds": round(result.seconds, 1), "final_loss": result.final_loss}
     if isinstance(policy, ActLoraPolicy):
