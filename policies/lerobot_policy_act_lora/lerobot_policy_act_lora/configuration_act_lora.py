@@ -57,8 +57,7 @@ class ActLoraConfig(ACTConfig):
             through its own skill's adapter. False: only adapters train (see `ActLoraPolicy.set_trainable`).
         normalization_mapping: ACT's, plus `ENV` standardised. LeRobot's ACT leaves
             `observation.environment_state` in raw units: object positions that vary by a centimetre
-            reach the network as changes of 0.01 beside unit-variance joints, and the policy all but
-            ignores where the objects are (its grasps landed 1-3 cm off).
+            would reach the network as changes of 0.01 beside unit-variance joints.
         env_std_floor: Environment-state dimensions whose pretraining std is below this stay in raw units
             (mean 0, std 1) instead of being divided by a near-zero std: a dimension the pretraining data
             never moved (a parked tool's height, the butter coverage before any skill spreads butter)
