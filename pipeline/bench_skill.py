@@ -135,7 +135,7 @@ def _act_base(cfg: BenchSkillConfig, console: Console) -> Path:
     differs = manifest_differences(manifest_path(act_cfg), act_cfg)
     trained = (act_cfg.act_dir / "config.json").is_file()
     if trained and differs:
-        console.log(f"stock ACT base in {act_cfg.act_dir} differs ({'; '.join(differs)}): pretraining it again")
+        console.log(f"stock ACT base in {act_cfg.act_dir} differs ({differs}): pretraining it again")
     if differs or not trained:
         run_pretrain(act_cfg)
     return act_cfg.act_dir
@@ -147,12 +147,11 @@ def _check_same_pretraining(cfg: BenchSkillConfig, library: Path, console: Conso
     machine's recordings may differ by a frame)."""
     pretrain_cfg = dataclasses.replace(cfg.pretrain, library=library)
     differs = manifest_differences(manifest_path(pretrain_cfg), pretrain_cfg)
-    settings = [d for d in differs if not d.startswith("datasets/")]
-    if settings:
-        raise ValueError(f"{library} was pretrained with a different configuration ({', '.join(settings)}); "
+    if differs.settings:
+        raise ValueError(f"{library} was pretrained with a different configuration ({', '.join(differs.settings)}); "
                          f"pass --pretrain-lora to pretrain a matching ACT-LoRA base")
-    if differs:
-        console.log(f"[yellow]{library} was pretrained on datasets of another size: {'; '.join(differs)}")
+    if differs.datasets:
+        console.log(f"[yellow]{library} was pretrained on datasets of another size: {'; '.join(differs.datasets)}")
 
 
 def _cell(successes: list[bool] | None) -> str:

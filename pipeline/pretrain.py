@@ -152,17 +152,33 @@ def write_manifest(cfg: KitchenPretrainConfig, result: TrainResult) -> Path:
     return path
 
 
-def manifest_differences(path: Path, cfg: KitchenPretrainConfig) -> list[str]:
+@dataclass(frozen=True)
+class ManifestDifferences:
+    """How a recorded pretraining differs from a configuration: in its settings (a missing manifest is
+    one), and in the sizes of its datasets (another machine's recordings may differ by a frame)."""
+
+    settings: list[str] = field(default_factory=list)
+    datasets: list[str] = field(default_factory=list)
+
+    def __bool__(self) -> bool:
+        return bool(self.settings or self.datasets)
+
+    def __str__(self) -> str:
+        return "; ".join([*self.settings, *(f"datasets/{d}" for d in self.datasets)])
+
+
+def manifest_differences(path: Path, cfg: KitchenPretrainConfig) -> ManifestDifferences:
     """What the pretraining recorded in the manifest at `path` did differently from `cfg` and its datasets
-    (empty: the same); a missing manifest is one difference."""
+    (false: the same)."""
     if not path.is_file():
-        return [f"no {path.name}"]
+        return ManifestDifferences(settings=[f"no {path.name}"])
     manifest = json.loads(path.read_text())
     wanted = json.loads(json.dumps(_config_record(cfg)))  # as read back: tuples become lists
     # A setting the manifest lacks is one added since: that pretraining ran with the code before it.
-    differs = [k for k in COMPARED_SETTINGS if manifest["config"].get(k, ...) != wanted[k]]
+    settings = [k for k in COMPARED_SETTINGS if manifest["config"].get(k, ...) != wanted[k]]
+    datasets = []
     if "datasets" in manifest:
         sizes = dataset_sizes(cfg)
-        differs += [f"datasets/{s} ({manifest['datasets'].get(s)} then, {sizes[s]} now)"
+        datasets = [f"{s} ({manifest['datasets'].get(s)} then, {sizes[s]} now)"
                     for s in cfg.skills if manifest["datasets"].get(s) != sizes[s]]
-    return differs
+    return ManifestDifferences(settings, datasets)

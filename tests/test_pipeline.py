@@ -10,7 +10,8 @@ import pytest
 from pipeline.agent.robot import Robot
 from pipeline.agent_robot import SimRobot, SimRobotConfig
 from pipeline.evaluate import PolicyController, evaluate, wilson_interval
-from pipeline.pretrain import KitchenPretrainConfig, manifest_differences, manifest_path, run_pretrain
+from pipeline.pretrain import (KitchenPretrainConfig, ManifestDifferences, manifest_differences, manifest_path,
+                               run_pretrain)
 from pipeline.skill_library import SkillLibrary
 
 TINY = {"dim_model": 32, "dim_feedforward": 64, "n_heads": 2, "n_encoder_layers": 1, "n_decoder_layers": 1,
@@ -42,7 +43,7 @@ def test_make_pretrain_pipeline(workspace: KitchenPretrainConfig) -> None:
         assert (workspace.datasets_dir / skill / "meta" / "info.json").is_file()
     manifest = (lib.base_dir / "pretrain.json").read_text()
     assert lib.base_hash() in manifest and '"command": "make pretrain"' in manifest
-    assert manifest_differences(manifest_path(workspace), workspace) == []
+    assert manifest_differences(manifest_path(workspace), workspace) == ManifestDifferences()
 
 
 def test_manifest_tells_a_base_trained_on_other_data(workspace: KitchenPretrainConfig, tmp_path: Path) -> None:
@@ -57,8 +58,9 @@ def test_manifest_tells_a_base_trained_on_other_data(workspace: KitchenPretrainC
     convert("place_bread", sorted((workspace.recordings_dir / "place_bread").glob("*.mcap"))[:1],
             ConvertConfig(datasets_dir=other.datasets_dir, only_success=True))
     differs = manifest_differences(manifest_path(workspace), other)
-    assert len(differs) == 1 and differs[0].startswith("datasets/place_bread") and "'episodes': 1" in differs[0]
-    assert manifest_differences(tmp_path / "none.json", workspace) == ["no none.json"]
+    assert differs.settings == [] and len(differs.datasets) == 1
+    assert differs.datasets[0].startswith("place_bread") and "'episodes': 1" in differs.datasets[0]
+    assert manifest_differences(tmp_path / "none.json", workspace) == ManifestDifferences(["no none.json"])
 
 
 def test_policy_rollouts_report_real_outcomes(workspace: KitchenPretrainConfig) -> None:
@@ -123,7 +125,7 @@ def test_bench_skill_table(workspace: KitchenPretrainConfig, tmp_path: Path) -> 
     assert json.loads((cfg.out_dir / "bench_skill.json").read_text())["success"] == report["success"]
     assert (cfg.out_dir / "act_base" / "config.json").is_file()  # the stock ACT baseline, pretrained here
     act_cfg = dataclasses.replace(workspace, policy_type="act", act_dir=cfg.out_dir / "act_base")
-    assert manifest_differences(manifest_path(act_cfg), act_cfg) == []  # so a second run keeps it
+    assert manifest_differences(manifest_path(act_cfg), act_cfg) == ManifestDifferences()  # a second run keeps it
     assert (cfg.out_dir / "act_after_apply_butter" / "model.safetensors").is_file()
 
 
