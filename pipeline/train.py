@@ -262,8 +262,7 @@ def pretrain(cfg: PretrainConfig) -> TrainResult:
         config.skills = {s: dataset_task(ds) for s, ds in zip(skills, datasets)}
         policy = ActLoraPolicy(config)
     else:  # ACT-LoRA's processor factory floors the stats itself; LeRobot's ACT one does not
-        env_keys = [k for k, f in config.input_features.items() if f.type is FeatureType.ENV]
-        stats = floor_environment_stats(stats, env_keys, cfg.env_std_floor)
+        stats = floor_environment_stats(stats, config.input_features, cfg.env_std_floor)
         policy = ACTPolicy(config)
     policy.to(cfg.device)
     pre, post = make_pre_post_processors(config, dataset_stats=stats)
