@@ -41,6 +41,7 @@ from pipeline.mcap_io import (
 )
 from pipeline.lerobot_writer import PngEpisodeWriter, encode_png, image_stats, is_rgb8_png
 from pipeline.topic_map import IMAGE_PREFIX, TopicMap, load_topic_map
+from pipeline.video_backend import quiet_ffmpeg
 from recorders.mcap_writer import META_EPISODE, META_OUTCOME
 from recorders.session import check_skill
 
@@ -381,11 +382,19 @@ def convert(
             # LeRobot encodes with SVT-AV1, whose library prints ~60 lines of its configuration per video
             # to stderr; its own SVT_LOG variable keeps it to errors unless the user set it.
             os.environ.setdefault("SVT_LOG", "1")
+            quiet_ffmpeg()
         _write(skill, target, [ep for ep, _ in episodes], features, topic_map, cfg, report)
     report.seconds = time.perf_counter() - t_start
     report.fps = episodes[0][0].fps if episodes else 0
     print(report.summary())
     return report
+
+
+# LeRobot's streaming encoder was made for live recording: when its queue of frames for a camera is full
+# (the encoder lags, e.g. on a busy machine) it drops the frame with a warning, and the video then has
+# fewer frames than the episode. A conversion has the whole episode in memory already and may wait, so
+# its queues are unbounded (0, `queue.Queue`'s "no limit"): no frame is dropped.
+ENCODER_QUEUE_UNBOUNDED = 0
 
 
 def _stage_png(ep: EpisodeFrames, compress_level: int) -> None:
@@ -404,6 +413,7 @@ def _write(
 ) -> None:
     """Build the dataset in a temp folder beside ``target`` and swap it in only when complete."""
     from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata  # heavy imports, only when writing
+    from datasets.utils import logging as hf_logging
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from tqdm import tqdm
 
@@ -423,19 +433,25 @@ def _write(
             if why:
                 raise ConversionError(f"cannot append to {target}: {why}")
             writer = (LeRobotDataset.resume(repo_id, root=work, image_writer_threads=cfg.image_writer_threads,
-                                            streaming_encoding=cfg.streaming_encoding)
+                                            streaming_encoding=cfg.streaming_encoding,
+                                            encoder_queue_maxsize=ENCODER_QUEUE_UNBOUNDED)
                       if cfg.video else PngEpisodeWriter(meta))
         else:
             robot_type = cfg.robot_type or topic_map.robot_type or episodes[0].info.get("robot") or None
             writer = (LeRobotDataset.create(repo_id, fps=episodes[0].fps, features=features, root=work,
                                             robot_type=robot_type, use_videos=True,
                                             image_writer_threads=cfg.image_writer_threads,
-                                            streaming_encoding=cfg.streaming_encoding)
+                                            streaming_encoding=cfg.streaming_encoding,
+                                            encoder_queue_maxsize=ENCODER_QUEUE_UNBOUNDED)
                       if cfg.video else PngEpisodeWriter(LeRobotDatasetMetadata.create(
                           repo_id, fps=episodes[0].fps, features=features, root=work, robot_type=robot_type,
                           use_videos=False)))
         log = read_episode_log(work)
         start_index = writer.meta.total_episodes
+        # LeRobot embeds each episode's images with a `datasets` map, one progress bar per episode under
+        # ours; they are switched off while writing and back on after, if they were on.
+        bars_were_on = hf_logging.is_progress_bar_enabled()
+        hf_logging.disable_progress_bar()
         try:
             for n, ep in enumerate(tqdm(episodes, desc=f"convert {skill}", unit="ep", leave=False)):
                 task = skill_task(skill, cfg.task, ep.info)
@@ -456,6 +472,8 @@ def _write(
                             "notes": ep.info.get("notes", ""), "frames": ep.length, "task": task})
         finally:
             writer.finalize()
+            if bars_were_on:
+                hf_logging.enable_progress_bar()
         (work / EPISODES_FILE).write_text("".join(json.dumps(e) + "\n" for e in log))
         write_card(work, skill)
         if target.exists():

@@ -12,7 +12,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import av.logging
 import imageio.v3 as iio
 import numpy as np
 import yaml
@@ -23,6 +22,7 @@ from pipeline.agent.session_log import read_log
 from pipeline.agent.users import ScriptedUser
 from pipeline.agent_robot import SimRobot, SimRobotConfig, copy_library
 from pipeline.skill_library import SHIPPED_LIBRARY
+from pipeline.video_backend import quiet_ffmpeg
 
 
 REQUEST = "make me a lettuce sandwich with butter"
@@ -61,9 +61,7 @@ def _write_video(path: Path, frames: list[np.ndarray], fps: int = 20) -> None:
     if not frames:
         return
     tmp = path.with_name(f".partial-{path.name}")
-    # LeRobot's video encoding hands FFmpeg's log back to its default stderr printer at info level (its
-    # `restore_default_callback`), so every later encode would print the encoder's statistics: errors only.
-    av.logging.set_level(av.logging.ERROR)
+    quiet_ffmpeg()  # after LeRobot's encoders FFmpeg would print the encoder's statistics
     iio.imwrite(tmp, np.stack(frames), plugin="pyav", fps=fps, codec="libx264")
     tmp.replace(path)
 

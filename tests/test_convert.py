@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -84,6 +85,29 @@ def test_video_round_trip_within_codec_tolerance(tmp_path):
         err = np.abs(img - data["images"]["front"][t]).mean()
         assert err < 6.0, f"frame {t}: mean abs error {err:.1f} beyond codec tolerance"
         np.testing.assert_array_equal(ds[t]["action"].numpy(), data["action"][t])
+
+
+def test_video_keeps_every_frame_when_the_encoder_lags(tmp_path, monkeypatch):
+    """LeRobot's streaming encoder drops frames its full queue cannot take within 0.1 s (live recording);
+    a conversion must wait instead. The encoder threads are slowed by a real delay before they start
+    reading (as on a busy machine): with LeRobot's default queue of 30 frames, frames 31-60 were lost."""
+    import av
+    from lerobot.datasets import video_utils
+
+    run = video_utils._CameraEncoderThread.run
+
+    def late_run(self):
+        time.sleep(1.0)
+        run(self)
+
+    monkeypatch.setattr(video_utils._CameraEncoderThread, "run", late_run)
+    write_episode(tmp_path / "rec" / "episode_000000.mcap", steps=60)
+    convert("place_bread", tmp_path / "rec", ConvertConfig(datasets_dir=tmp_path / "ds", video=True))
+    for cam in CAMERAS:
+        (video,) = (tmp_path / "ds" / "place_bread" / "videos" / f"observation.images.{cam}").rglob("*.mp4")
+        with av.open(str(video)) as container:
+            frames = sum(1 for _ in container.decode(video=0))
+        assert frames == 60, f"{cam}: {frames} of 60 frames in {video.name}"
 
 
 @pytest.mark.parametrize("video", [False, True], ids=["png", "video"])
