@@ -27,9 +27,10 @@ def _cmd_bench_sim(args: argparse.Namespace) -> None:
 
 def _cmd_demo(args: argparse.Namespace) -> None:
     from pipeline.demo import DemoConfig, run_demo
+    from pipeline.skill_library import SHIPPED_LIBRARY
 
-    run_demo(DemoConfig(output=Path(args.output), seed=args.seed, demos=args.demos,
-                        finetune_steps=args.finetune_steps, video=not args.no_video))
+    run_demo(DemoConfig(output=Path(args.output), library=args.library or SHIPPED_LIBRARY, seed=args.seed,
+                        demos=args.demos, finetune_steps=args.finetune_steps, video=not args.no_video))
 
 
 def _cmd_record(args: argparse.Namespace) -> None:
@@ -303,6 +304,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grpc-port", type=int, default=9876, help="the web viewer's data server port (--serve)")
     p = add("demo", _cmd_demo, "the main job: see README")
     p.add_argument("--output", default="outputs/demo")
+    p.add_argument("--library", type=Path, default=None,
+                   help="the pretrained skill library it starts from (copied, never modified) [the shipped base]")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--demos", type=int, default=5)
     p.add_argument("--finetune-steps", type=int, default=1500)
