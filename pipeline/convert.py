@@ -41,7 +41,7 @@ from pipeline.mcap_io import (
 )
 from pipeline.lerobot_writer import PngEpisodeWriter, encode_png, image_stats, is_rgb8_png
 from pipeline.topic_map import IMAGE_PREFIX, TopicMap, load_topic_map
-from pipeline.video_backend import quiet_ffmpeg
+from pipeline.video_backend import quiet_ffmpeg, video_backend
 from recorders.mcap_writer import META_EPISODE, META_OUTCOME
 from recorders.session import check_skill
 
@@ -434,7 +434,8 @@ def _write(
                 raise ConversionError(f"cannot append to {target}: {why}")
             writer = (LeRobotDataset.resume(repo_id, root=work, image_writer_threads=cfg.image_writer_threads,
                                             streaming_encoding=cfg.streaming_encoding,
-                                            encoder_queue_maxsize=ENCODER_QUEUE_UNBOUNDED)
+                                            encoder_queue_maxsize=ENCODER_QUEUE_UNBOUNDED,
+                                            video_backend=video_backend())
                       if cfg.video else PngEpisodeWriter(meta))
         else:
             robot_type = cfg.robot_type or topic_map.robot_type or episodes[0].info.get("robot") or None
@@ -442,7 +443,8 @@ def _write(
                                             robot_type=robot_type, use_videos=True,
                                             image_writer_threads=cfg.image_writer_threads,
                                             streaming_encoding=cfg.streaming_encoding,
-                                            encoder_queue_maxsize=ENCODER_QUEUE_UNBOUNDED)
+                                            encoder_queue_maxsize=ENCODER_QUEUE_UNBOUNDED,
+                                            video_backend=video_backend())
                       if cfg.video else PngEpisodeWriter(LeRobotDatasetMetadata.create(
                           repo_id, fps=episodes[0].fps, features=features, root=work, robot_type=robot_type,
                           use_videos=False)))
