@@ -47,10 +47,6 @@ class KitchenPretrainConfig:
     episodes: int = 100
     """Scripted demonstrations recorded per skill (failed ones are dropped at conversion). 25 left the
     base 54% successful on its evaluation seeds, 100 made it 84% (README, "Pretraining and skills")."""
-    episode_multiplier: dict[str, int] = field(default_factory=lambda: {"place_lettuce": 2})
-    """Skills recorded `episodes` times this: the lettuce leaf is 5 mm thick, so a grasp centimetres off
-    or a few millimetres high misses it; with 100 demonstrations the policy still closed beside it in
-    the scenes at the edge of its layout range (11/20)."""
     seed: int = 1000
     """Scene seed of the first demonstration."""
     noise: float = 0.002
@@ -77,17 +73,11 @@ class KitchenPretrainConfig:
     act_dir: Path = Path("outputs/act/base")
 
 
-def episodes_of(skill: str, cfg: KitchenPretrainConfig) -> int:
-    """Scripted demonstrations recorded for `skill`."""
-    return cfg.episodes * cfg.episode_multiplier.get(skill, 1)
-
-
 def _recordings(skill: str, cfg: KitchenPretrainConfig) -> Path:
     folder = Path(cfg.recordings_dir) / skill
     have = len(list(folder.glob("episode_*.mcap"))) if folder.is_dir() else 0
-    wanted = episodes_of(skill, cfg)
-    if have < wanted:
-        record(skill, wanted - have, "scripted", folder, seed=cfg.seed + have, noise=cfg.noise)
+    if have < cfg.episodes:
+        record(skill, cfg.episodes - have, "scripted", folder, seed=cfg.seed + have, noise=cfg.noise)
     return folder
 
 
@@ -117,8 +107,8 @@ def run_pretrain(cfg: KitchenPretrainConfig = KitchenPretrainConfig()) -> TrainR
 
 # What makes two pretrainings comparable: the settings below and the size of every skill's dataset (a
 # change of the recorder or the demonstrators shows in the frame counts).
-COMPARED_SETTINGS = ("skills", "episodes", "episode_multiplier", "seed", "noise", "steps", "batch_size", "vision",
-                     "policy", "env_std_floor", "cosine_decay")
+COMPARED_SETTINGS = ("skills", "episodes", "seed", "noise", "steps", "batch_size", "vision", "policy", "env_std_floor",
+                     "cosine_decay")
 
 
 def dataset_sizes(cfg: KitchenPretrainConfig) -> dict[str, dict[str, int]]:
