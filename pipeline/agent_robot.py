@@ -180,15 +180,16 @@ class SimRobot:
                 for i in range(n)]
         runs.append((RecordingSession(skill_name, out, env=_LiveScene(self.env, kitchen_skill)), self.config.seed))
         self._demos += n
-        paths, seconds = [], 0.0
+        paths, seconds, success = [], 0.0, False
         for session, seed in runs:
             result = session.record_episode(source, seed=seed, notes=f"demonstration of {description!r}")
             print(f"{skill_name}  {result.line()}", flush=True)
             seconds += result.steps / self.env.kitchen.fps
-            if result.path is not None and result.success:
+            success = bool(result.success)
+            if result.path is not None and success:
                 paths.append(result.path)
         fresh.close()
-        return DemoResult(len(paths), n, paths, seconds)
+        return DemoResult(len(paths), n, paths, seconds, step_done=success)  # the last run is the task's scene
 
     def learn_skill(self, skill_name: str, description: str, demos: list[Path]) -> TrainResult:
         t0 = time.perf_counter()

@@ -105,6 +105,20 @@ def test_demonstrations_fail_success_check(tmp_path):
     assert ("human_perform", "sprinkle pepper") in robot2.calls and m2["task_success"]
 
 
+def test_step_left_undone_by_the_demonstrations_is_done_with_the_new_skill(tmp_path):
+    """All demonstrations pass, but the one in the task's scene does not: the step is not reported
+    done by the demonstration; the robot does it with the skill it just learned."""
+    robot = KitchenDouble(step_done=False)
+    events, m, _ = session(tmp_path, robot, ["sprinkle pepper", "yes", "sure"])
+    execs = by(events, "exec")
+    assert [(e["executor"], e["success"]) for e in execs] == [("demonstration", False), ("robot", True)]
+    assert execs[1]["skill"] == "sprinkle_pepper" and execs[1]["origin"] == "learned"
+    assert robot.calls[-1] == ("execute", "sprinkle_pepper") and m["task_success"] is True
+    robot2 = KitchenDouble(step_done=False, train_ok=False)
+    _, m2, _ = session(tmp_path / "b", robot2, ["sprinkle pepper", "yes", "sure"])
+    assert m2["task_success"] is False and not any(c[0] == "execute" for c in robot2.calls)
+
+
 def test_training_fails_session_continues(tmp_path):
     robot = KitchenDouble(train_ok=False)
     events, m, cfg = session(tmp_path, robot, [VEGGIE, "yes", "yes"])

@@ -28,6 +28,7 @@ class KitchenDouble:
     pretrained: dict[str, str] = field(default_factory=lambda: {k: v for k, v in DEFAULT_SKILLS.items() if k not in NOVEL})
     demo_ok: list[bool] = field(default_factory=list)  # outcome per demonstration, in order; empty = all pass
     train_ok: bool = True
+    step_done: bool | None = None  # what record_demos reports of the step in the task's scene
     exec_seconds: float = 20.0
     demo_seconds: float = 60.0
     assist_seconds: float = 30.0
@@ -49,7 +50,7 @@ class KitchenDouble:
         self.calls.append(("record_demos", skill_name, description, n))
         outcomes = [self.demo_ok.pop(0) if self.demo_ok else True for _ in range(n)]
         paths = [Path(f"demos/{skill_name}/ep{i}.mcap") for i, ok in enumerate(outcomes) if ok]
-        return DemoResult(len(paths), n, paths, self.demo_seconds * n)
+        return DemoResult(len(paths), n, paths, self.demo_seconds * n, step_done=self.step_done)
 
     def learn_skill(self, skill_name: str, description: str, demos: list[Path]) -> TrainResult:
         self.calls.append(("learn_skill", skill_name, description, len(demos)))

@@ -246,11 +246,13 @@ class DialogueAgent:
             return self._assist(i, step)
         name = self._new_skill_name(step)
         paths: list = []
+        step_done = False
         for round_ in range(self.cfg.max_demo_rounds + 1):
             want = n - len(paths)
             res = self._stage("demo", lambda: self.robot.record_demos(name, step, want),
                               lambda err: DemoResult(0, want, [], 0.0, err), step=i, skill=name, n=want)
             paths += list(res.paths)[: res.n_ok]
+            step_done = step_done or (res.n_ok > 0 if res.step_done is None else res.step_done)
             if len(paths) >= n:
                 break
             self.say(f"{res.n_ok} of {res.n_requested} demonstrations passed the success check"
@@ -258,11 +260,11 @@ class DialogueAgent:
             if round_ == self.cfg.max_demo_rounds or not self._confirm(
                     f"Could you record {n - len(paths)} more?", "more_demos"):
                 break
-        # The last successful demonstration did the step (Robot.record_demos leaves the scene so).
-        self.log.write("exec", step=i, text=step, skill=None, executor="demonstration", success=bool(paths))
+        # Whether a demonstration did the step in the task's scene (Robot.record_demos says so).
+        self.log.write("exec", step=i, text=step, skill=None, executor="demonstration", success=step_done)
         if len(paths) < n:
             self.say(f"I have {len(paths)} good demonstrations of '{step}' but need {n}, so I cannot learn it now.")
-            return bool(paths) or self._assist(i, step)
+            return step_done or self._assist(i, step)
         tr = self._stage("train", lambda: self.robot.learn_skill(name, step, paths),
                          lambda err: TrainResult(False, 0.0, err), step=i, skill=name)
         if tr.ok:
@@ -270,9 +272,12 @@ class DialogueAgent:
             self.memory.remember_skill(name, step, [str(p) for p in paths])
             self.memory.save()
             self.say(f"Thank you! I learned a new skill, '{name}'.")
+            if not step_done:
+                self.say(f"The demonstration here did not pass its check, so I will '{step}' with my new skill.")
+                return self._run_skill(i, step, name)
         else:
             self.say(f"Learning '{step}' failed ({tr.error or 'no reason given'}); I will ask again next time.")
-        return True
+        return step_done
 
     def _new_skill_name(self, step: str) -> str:
         lex = self.matcher.lexicon

@@ -32,6 +32,10 @@ class DemoResult:
     paths: list[Path] = field(default_factory=list)  # the successful episodes (one MCAP each)
     seconds: float = 0.0  # human time spent demonstrating (sim time in simulation)
     error: str = ""
+    step_done: bool | None = None
+    """Whether the step asked for is done in the task's scene after the round (a robot that records a
+    demonstration there checks it); None: it cannot tell, and a successful demonstration is taken to
+    have done it."""
 
 
 @dataclass(frozen=True)
