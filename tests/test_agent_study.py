@@ -30,3 +30,6 @@ def test_study_table_shows_learning_pays_off(tmp_path):
     assert c2 > i2 and c2 > c1
     saved = json.loads((tmp_path / "study" / "study.json").read_text())
     assert saved["rows"] == list(rows.values())
+    # A second study in the same folder starts from scratch: nothing remembered from the first.
+    again = study(cfg, lambda agent, trial: KitchenDouble(), tmp_path / "study", Console(record=True, width=200))
+    assert again == list(rows.values())

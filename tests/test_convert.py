@@ -90,7 +90,7 @@ def test_video_round_trip_within_codec_tolerance(tmp_path):
 def test_video_keeps_every_frame_when_the_encoder_lags(tmp_path, monkeypatch):
     """LeRobot's streaming encoder drops frames its full queue cannot take within 0.1 s (live recording);
     a conversion must wait instead. The encoder threads are slowed by a real delay before they start
-    reading (as on a busy machine): with LeRobot's default queue of 30 frames, frames 31-60 were lost."""
+    reading (as on a busy machine): with LeRobot's default queue of 30 frames, 57 of 60 frames remained."""
     import av
     from lerobot.datasets import video_utils
 

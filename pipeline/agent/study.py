@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
 from collections.abc import Callable
 from dataclasses import replace
@@ -79,6 +80,10 @@ def study(cfg: AgentConfig, robot_factory: RobotFactory | None = None, out_dir: 
             sw = spec["sandwiches"][name]
             run_dir = out_dir / agent / f"trial{trial}"
             acfg = replace(cfg, agent=agent, memory_path=run_dir / "memory.json", log_dir=run_dir)
+            # Each participant starts afresh: a previous study's memory, demonstrations and datasets in
+            # this folder would otherwise carry over (phase 1 remembering the recipe, few-shot skills
+            # trained on 5 + 5 + ... demonstrations).
+            shutil.rmtree(run_dir, ignore_errors=True)
             robot = factory(agent, trial)
             pretrained = {s.name for s in robot.known_skills() if s.origin == "pretrained"}
             for phase in (1, 2):
