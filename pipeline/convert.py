@@ -412,8 +412,8 @@ def _write(
     cfg: ConvertConfig, report: ConvertReport,
 ) -> None:
     """Build the dataset in a temp folder beside ``target`` and swap it in only when complete."""
-    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata  # heavy imports, only when writing
-    from datasets.utils import logging as hf_logging
+    from datasets.utils import logging as hf_logging  # heavy imports, only when writing
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from tqdm import tqdm
 
