@@ -47,8 +47,9 @@ def _kill_recorder_after(path: Path, steps: int) -> tuple[int, int]:
                 proc.send_signal(signal.SIGKILL)
                 break
         proc.wait(timeout=30)
-        for line in proc.stdout:  # lines printed before the kill landed
-            last = tuple(map(int, line.split()))
+        for line in proc.stdout:  # lines printed before the kill landed; the kill may cut the last one short
+            if line.endswith("\n"):
+                last = tuple(map(int, line.split()))
     finally:
         proc.kill()
     assert proc.returncode == -signal.SIGKILL
