@@ -37,7 +37,7 @@ CAMERAS = ("front", "top", "wrist")
 # --- Kitchen objects: half sizes (m) and colours --------------------------------------------------
 BREAD = (0.03, 0.03, 0.0075)
 CHEESE_SLICE = (0.0275, 0.0275, 0.003)
-LETTUCE = (0.031, 0.031, 0.0025)
+LETTUCE = (0.031, 0.031, 0.004)
 TOMATO = (0.027, 0.004)  # cylinder radius, half height
 PLATE = (0.085, 0.006)
 BOARD = (0.16, 0.08, 0.01)
@@ -209,7 +209,7 @@ def _objects_xml() -> str:
         _food_box("bread_top", BREAD, bread_rgba, 0.02),
         _food_box("cheese_slice", CHEESE_SLICE, "1 0.8 0.15 1", 0.012),
         _food_box("lettuce", LETTUCE, "0.3 0.75 0.2 1", 0.006,
-                  f'<geom class="visual" type="ellipsoid" size="0.036 0.033 0.0026" rgba="0.35 0.8 0.25 1"/>'),
+                  f'<geom class="visual" type="ellipsoid" size="0.036 0.033 0.0041" rgba="0.35 0.8 0.25 1"/>'),
         '<body name="tomato" pos="0 0 -1"><freejoint name="tomato_joint"/>'
         f'<geom name="tomato_geom" class="food" type="cylinder" size="{_fmt(TOMATO)}" rgba="0.85 0.12 0.1 1" mass="0.012"/>'
         "</body>",
