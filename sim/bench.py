@@ -35,7 +35,7 @@ def expert_episode(skill: str, seed: int, kitchen: Kitchen | None = None, noise:
     """Run the scripted expert of `skill` from seed `seed`; (success, steps)."""
     kitchen = kitchen or Kitchen()
     spec = SKILLS[skill]
-    kitchen.reset(seed, skill, spec.preconditions)
+    kitchen.reset(seed, skill, spec.scene_preconditions(seed))
     expert = make_expert(skill, kitchen, seed=seed, noise=noise)
     for step in range(1, spec.max_steps + 1):
         kitchen.step(expert.act())

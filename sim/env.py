@@ -68,16 +68,17 @@ class KitchenEnv(gym.Env):
                 "progress": float(self.skill.progress(self.kitchen))}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """New seeded scene; `options` may name another `skill` and its `preconditions`."""
+        """New seeded scene; `options` may name another `skill` and its `preconditions` (by default
+        the skill's required ones and, by the seed's coin, each of its optional ones)."""
         super().reset(seed=seed)
         options = options or {}
         if "skill" in options:
             self._set_skill(options["skill"])
             self._max_episode_steps = self.skill.max_steps
         pre = options.get("preconditions", self._preconditions)
-        pre = self.skill.preconditions if pre is None else tuple(pre)
         if seed is None:
             seed = int(self.np_random.integers(2**31))
+        pre = self.skill.scene_preconditions(seed) if pre is None else tuple(pre)
         self.kitchen.reset(seed, self.skill.name, pre)
         self._steps = 0
         return self._observation(), self._info()

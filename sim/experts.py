@@ -16,6 +16,7 @@ from sim.kitchen import BOARD_TOP, HALF_HEIGHT, Kitchen, yaw_of
 from sim.skills import get_skill
 
 FINGERTIP = 0.007  # fingertips reach this far beyond the TCP along the approach axis
+SPREAD_STROKE_MARGIN = 0.008  # m the spread stroke reaches beyond what covers the bread edge to edge
 OPEN, CLOSED = scene.GRIPPER_MAX, 0.0
 
 
@@ -169,12 +170,16 @@ def _apply_butter(k: Kitchen) -> list[Waypoint]:
         Waypoint(np.array([dish[0] + 0.01, dish[1], _blade_tcp_z(dish_top + 0.001)]), down(0.0), CLOSED, 0.4),
         Waypoint(np.array([dish[0], dish[1], _blade_tcp_z(dish_top + 0.06)]), down(0.0), CLOSED, 0.6),
     ]
-    start, end = bread - 0.055 * across, bread + 0.055 * across
+    # The blade (wider than the bread along the stroke) is set down on the bread and moved to and fro
+    # by a little over its overhang: a blade lowered beside the bread would catch the bread's side
+    # whenever the hand is a millimetre low, and push the bread off the plate.
+    stroke = scene.BREAD[0] - scene.SPATULA_BLADE[1] + SPREAD_STROKE_MARGIN
+    start, end = bread - stroke * across, bread + stroke * across
     plan += [
         Waypoint(np.array([start[0], start[1], z_spread + 0.04]), r, CLOSED, 1.2),
         Waypoint(np.array([start[0], start[1], z_spread]), r, CLOSED, 0.6),
-        Waypoint(np.array([end[0], end[1], z_spread]), r, CLOSED, 1.6),
-        Waypoint(np.array([start[0], start[1], z_spread]), r, CLOSED, 1.6),
+        Waypoint(np.array([end[0], end[1], z_spread]), r, CLOSED, 0.8),
+        Waypoint(np.array([start[0], start[1], z_spread]), r, CLOSED, 0.8),
         Waypoint(np.array([start[0], start[1], z_spread + 0.06]), r, CLOSED, 0.6),
     ]
     return plan

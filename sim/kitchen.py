@@ -45,6 +45,9 @@ ON_BOARD: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]
 CONTACTLESS_TOOLS = ("knife", "shaker")  # no geom of theirs collides (the spatula's blade does)
 TOOL_PARK = {"spatula": (0.10, 0.42), "knife": (0.20, 0.42), "shaker": (0.30, 0.42)}
 
+# A placement done as a precondition lands up to this far (m, per axis) off centre, as a policy's or a
+# person's does: skills practised only on perfectly centred stacks fail on the stacks a task leaves.
+PLACE_SLOP = 0.008
 BUTTER_LOAD_DEPTH = 0.004  # blade bottom below dish top + this -> spatula loaded
 SPREAD_BAND = (-0.003, 0.004)  # blade bottom relative to bread top while spreading (m)
 SAW_SPEED = 0.03  # m/s along the blade: slower motion does not cut
@@ -261,11 +264,13 @@ class Kitchen:
         return float(top)
 
     def place_on_stack(self, name: str) -> None:
-        """Effect of a place skill: `name` lies centred on top of the stack (on the plate if empty)."""
+        """Effect of a place skill: `name` lies on top of the stack (on the plate if empty), up to
+        `PLACE_SLOP` off its centre as a real placement leaves it."""
         base = self.object_pose("bread_bottom") if name != "bread_bottom" else self.object_pose("plate")
         top = self.stack_top(exclude=name)
         yaw = yaw_of(base[1]) if name != "bread_bottom" else self.rng.uniform(-0.3, 0.3)
-        self._put(name, base[0][:2], top + HALF_HEIGHT[name] + 0.0005, yaw)
+        xy = base[0][:2] + self.rng.uniform(-PLACE_SLOP, PLACE_SLOP, 2)
+        self._put(name, xy, top + HALF_HEIGHT[name] + 0.0005, yaw)
         mujoco.mj_forward(self.model, self.data)
 
     def apply_effect(self, skill: str) -> None:

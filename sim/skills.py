@@ -29,8 +29,19 @@ class Skill:
     success: Callable[[Kitchen], bool]
     progress: Callable[[Kitchen], float]
     preconditions: tuple[str, ...] = ()
+    optional: tuple[str, ...] = ()
+    """Skills that may or may not have been done before this one in a task (butter under the lettuce,
+    or not): when the skill is practised on its own, each is done or not by the scene seed's coin, so
+    that demonstrations and evaluations cover the scenes the skill meets inside tasks."""
     tool: str | None = None
     max_steps: int = 300
+
+    def scene_preconditions(self, seed: int) -> tuple[str, ...]:
+        """The preconditions of the practice scene of `seed`: the required ones and a coin-flipped
+        subset of the optional ones, in the kitchen's skill order (the stacking order)."""
+        rng = np.random.default_rng([seed, 1])  # a stream of its own: the layout's draws stay as they were
+        chosen = set(self.preconditions) | {s for s in self.optional if rng.random() < 0.5}
+        return tuple(s for s in SKILLS if s in chosen)
 
 
 def _upright(kitchen: Kitchen, name: str) -> bool:
@@ -97,14 +108,17 @@ def _build() -> dict[str, Skill]:
         Skill("place_bread", "put a slice of bread from the cutting board onto the plate",
               *_place("bread_bottom", ("plate",))),
         Skill("place_cheese", "put a slice of cheese on top of the bread",
-              *_place("cheese_slice", ("bread_bottom",)), preconditions=("place_bread",)),
+              *_place("cheese_slice", ("bread_bottom",)), preconditions=("place_bread",),
+              optional=("apply_butter",)),
         Skill("place_lettuce", "put a lettuce leaf on the sandwich",
-              *_place("lettuce", ("bread_bottom", "cheese_slice")), preconditions=("place_bread",)),
+              *_place("lettuce", ("bread_bottom", "cheese_slice")), preconditions=("place_bread",),
+              optional=("apply_butter", "place_cheese")),
         Skill("place_tomato", "put a tomato slice on the sandwich",
               *_place("tomato", ("bread_bottom", "cheese_slice", "lettuce")),
-              preconditions=("place_bread", "place_lettuce")),
+              preconditions=("place_bread", "place_lettuce"), optional=("apply_butter", "place_cheese")),
         Skill("place_top_bread", "close the sandwich with the second slice of bread",
-              *_place("bread_top", stack), preconditions=("place_bread", "place_cheese")),
+              *_place("bread_top", stack), preconditions=("place_bread",),
+              optional=("apply_butter", "place_cheese", "place_lettuce")),
         Skill("apply_butter", "spread butter on the bread with the spatula",
               lambda k: bool(k.progress.butter.mean() >= BUTTER_REQUIRED and k.on_plate("bread_bottom", 0.02)),
               lambda k: float(k.progress.butter.mean()),

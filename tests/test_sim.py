@@ -12,7 +12,7 @@ from sim.bench import expert_episode
 from sim.env import KitchenEnv
 from sim.experts import PLACE_ITEMS, make_expert, plan_skill
 from sim.kitchen import InvalidActionError, Kitchen, yaw_of
-from sim.skills import SKILLS, UnknownSkillError, get_skill
+from sim.skills import PLACE_TOLERANCE, SKILLS, UnknownSkillError, get_skill
 from sim.tasks import TASKS, expert_controller, run_task
 
 # For each skill, the expert of a skill that shares its objects or tools: doing that instead must fail.
@@ -20,7 +20,9 @@ WRONG_SKILL = {
     "place_bread": "place_top_bread", "place_cheese": "slice_cheese", "place_lettuce": "place_tomato",
     "place_tomato": "place_lettuce", "place_top_bread": "press_sandwich", "apply_butter": "press_sandwich",
     "pour_pepper": "apply_butter", "slice_cheese": "place_cheese", "push_plate": "press_sandwich",
-    "press_sandwich": "apply_butter",
+    # Not apply_butter: its spread sets the blade down on the bottom slice, so on a closed sandwich it
+    # presses the top slice down for two seconds, which is a press.
+    "press_sandwich": "push_plate",
 }
 
 
@@ -108,6 +110,42 @@ def test_seeds_randomise_the_layout(kitchen: Kitchen) -> None:
         kitchen.reset(seed, "place_bread")
         layouts.append(kitchen.environment_state())
     assert np.abs(layouts[0] - layouts[1]).max() > 0.005
+
+
+def test_practice_scenes_cover_the_optional_preconditions() -> None:
+    """place_lettuce practised alone meets buttered and plain bread, with and without cheese under it,
+    always on a placed bread a few millimetres off the plate's centre, as tasks leave it."""
+    env = KitchenEnv("place_lettuce", obs_type="state")
+    buttered, cheese, offsets = set(), set(), []
+    for seed in range(12):
+        env.reset(seed=seed)
+        k = env.kitchen
+        assert k.on_plate("bread_bottom")
+        buttered.add(bool(k.progress.butter.all()))
+        cheese.add(k.on_plate("cheese_slice"))
+        offsets.append(np.linalg.norm(k.object_pose("bread_bottom")[0][:2] - k.plate_center()[:2]))
+        assert env.skill.scene_preconditions(seed) == env.skill.scene_preconditions(seed)
+    env.close()
+    assert buttered == {True, False} and cheese == {True, False}
+    assert 0.001 < max(offsets) < PLACE_TOLERANCE
+
+
+def test_scripted_spread_leaves_the_bread_on_the_plate() -> None:
+    """The spatula is set down on the bread, not beside it: with a demonstrator's 2 mm noise the old
+    stroke, lowered beside the bread, caught its side and pushed it (21 mm on seed 0 here, 11 cm in the
+    scene of `make demo`)."""
+    env = KitchenEnv("apply_butter", obs_type="state")
+    for seed in range(6):
+        env.reset(seed=seed)
+        k = env.kitchen
+        start = k.object_pose("bread_bottom")[0][:2].copy()
+        expert = make_expert("apply_butter", k, seed=seed, noise=0.002)
+        while not expert.done:
+            k.step(expert.act())
+        moved = np.linalg.norm(k.object_pose("bread_bottom")[0][:2] - start)
+        assert env.skill.success(k), f"seed {seed}: coverage {k.progress.butter.mean():.2f}"
+        assert moved < 0.010, f"seed {seed}: the spread pushed the bread {1000 * moved:.0f} mm"
+    env.close()
 
 
 def test_env_spaces_and_state_mode() -> None:
