@@ -44,6 +44,18 @@ class PolicyController:
         """Whether the policy reads camera images (else the kitchen need not render)."""
         return bool(getattr(self.policy.config, "image_features", None))
 
+    @property
+    def action_shape(self) -> tuple[int, ...]:
+        return tuple(self.policy.config.output_features["action"].shape)
+
+    def check_env(self, env: KitchenEnv) -> None:
+        """Refuse an env whose actions are not the policy's (a policy trained on another robot's data)."""
+        if self.action_shape != env.action_space.shape:
+            raise ValueError(
+                f"the policy outputs actions of shape {self.action_shape}, the kitchen takes {env.action_space.shape} "
+                f"(7 joint targets + gripper): it was trained on other data; pretrain one on the kitchen's "
+                "datasets with `make pretrain`")
+
     def reset(self, skill: str | None = None) -> None:
         """Start an episode; for ACT-LoRA, hot-swap to `skill`'s adapter."""
         self.skill = skill or self.skill
@@ -100,6 +112,8 @@ def rollout(env: KitchenEnv, controller: PolicyController, skill: str, seed: int
             on_step: Callable[[dict, np.ndarray, dict], None] | None = None, reset: bool = True) -> tuple[bool, int]:
     """One episode of `skill` driven by the policy: from a fresh seeded scene (`reset`) or from the
     scene as it is (task episodes). Returns (success, steps)."""
+    if hasattr(controller, "check_env"):
+        controller.check_env(env)
     if reset:
         obs, _ = env.reset(seed=seed, options={"skill": skill})
     else:

@@ -71,6 +71,17 @@ def test_policy_rollouts_report_real_outcomes(workspace: KitchenPretrainConfig) 
     assert result.steps == [300]
 
 
+def test_a_policy_with_other_actions_is_refused_with_the_reason(workspace: KitchenPretrainConfig) -> None:
+    """A policy trained on another action space (here 10-d, as a Cartesian-command robot's) meets the
+    kitchen's 8 joint targets: the rollout says so before the first step instead of failing in the sim."""
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    policy, pre, post = SkillLibrary(workspace.library).load_policy(["place_bread"])
+    policy.config.output_features = {"action": PolicyFeature(FeatureType.ACTION, (10,))}
+    with pytest.raises(ValueError, match=r"shape \(10,\), the kitchen takes \(8,\).*make pretrain"):
+        evaluate(PolicyController(policy, pre, post, "place_bread"), "place_bread", episodes=1, progress=False)
+
+
 def test_sim_robot_learns_a_skill(workspace: KitchenPretrainConfig, tmp_path: Path) -> None:
     """The agent's robot: record demonstrations, learn the adapter, register it, execute it."""
     lib_copy = tmp_path / "skills"
