@@ -100,6 +100,25 @@ def _cmd_eval(args: argparse.Namespace) -> None:
         evaluate_library_skill(args.skill, args.library, args.n)
 
 
+def _cmd_probe(args: argparse.Namespace) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    from pipeline.evaluate import library_controller
+    from pipeline.probe import probe_grasps, probe_summary
+    from pipeline.skill_library import SHIPPED_LIBRARY
+
+    probes = probe_grasps(library_controller(args.library or SHIPPED_LIBRARY, args.skill), args.skill, args.n, args.seed)
+    table = Table("seed", "success", "closed at step", "TCP - item x, y, z (mm)", "beside (mm)",
+                  title=f"{args.skill}: where the fingers closed")
+    for p in probes:
+        offset = "never closed" if p.offset_mm is None else ", ".join(f"{v:+.1f}" for v in p.offset_mm)
+        beside = "" if p.beside_mm is None else f"{p.beside_mm:.1f}"
+        table.add_row(str(p.seed), "yes" if p.success else "no", str(p.step or ""), offset, beside)
+    Console().print(table)
+    print(probe_summary(args.skill, probes))
+
+
 def _cmd_push_skill(args: argparse.Namespace) -> None:
     from pipeline.skill_library import SkillLibrary
 
@@ -252,6 +271,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("skill")
     p.add_argument("-n", type=int, default=20)
     policy_args(p)
+    p = add("probe", _cmd_probe, "where a pick-and-place skill's fingers close relative to the item, per rollout")
+    p.add_argument("skill")
+    p.add_argument("-n", type=int, default=20)
+    p.add_argument("--seed", type=int, default=100_000, help="first scene seed [the evaluation seeds]")
+    p.add_argument("--library", type=Path, default=None, help="skill library [policies/pretrained/kitchen, the shipped one]")
     p = add("push-skill", _cmd_push_skill, "push a skill's adapter (with a card naming its base) to the Hub")
     p.add_argument("skill")
     p.add_argument("repo")

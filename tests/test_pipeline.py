@@ -149,3 +149,19 @@ def test_bench_skill_refuses_a_base_pretrained_differently(workspace: KitchenPre
                            lora_base=workspace.library, rollouts=1, workers=1)
     with pytest.raises(ValueError, match=r"pretrained with a different configuration \(steps\)"):
         bench_skill(cfg)
+
+
+def test_probe_finds_the_scripted_grasp_on_the_item() -> None:
+    """`colada probe`'s measurement: the scripted expert (a controller that grasps the item's centre)
+    closes its fingers within millimetres of the leaf and succeeds; other skills are refused."""
+    from pipeline.probe import probe_grasps, probe_summary
+    from sim.env import KitchenEnv
+    from viz.rollout import ExpertController
+
+    env = KitchenEnv("place_lettuce", obs_type="state")
+    probes = probe_grasps(ExpertController(env), "place_lettuce", episodes=2, env=env)
+    assert [p.success for p in probes] == [True, True]
+    assert all(p.step is not None and p.beside_mm < 3.0 for p in probes), probes
+    assert probe_summary("place_lettuce", probes).startswith("place_lettuce: 2/2")
+    with pytest.raises(ValueError, match="pick-and-place"):
+        probe_grasps(ExpertController(env), "slice_cheese", 1, env=env)
