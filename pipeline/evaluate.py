@@ -131,12 +131,18 @@ def rollout(env: KitchenEnv, controller: PolicyController, skill: str, seed: int
     return False, env.skill.max_steps
 
 
+def controller_env(controller, skill: str, image_size: int = 96) -> KitchenEnv:
+    """The kitchen for `skill` as `controller` needs it: rendering its cameras only for a policy that reads
+    them (a controller without `uses_cameras`, e.g. the scripted expert, reads none)."""
+    cameras = getattr(controller, "uses_cameras", False)
+    return KitchenEnv(skill, obs_type="pixels_agent_pos" if cameras else "state", image_size=image_size)
+
+
 def evaluate(controller: PolicyController, skill: str, episodes: int = 20, seed: int = EVAL_SEED,
              image_size: int = 96, progress: bool = True) -> EvalResult:
     """`episodes` rollouts of `skill` from seeds `seed`, `seed + 1`, ..."""
     get_skill(skill)
-    env = KitchenEnv(skill, obs_type="pixels_agent_pos" if controller.uses_cameras else "state",
-                     image_size=image_size)
+    env = controller_env(controller, skill, image_size)
     result = EvalResult(skill)
     t0 = time.perf_counter()
     bar = tqdm(range(episodes), desc=f"eval {skill}", unit="episode", disable=not progress)

@@ -9,12 +9,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.evaluate import EVAL_SEED, rollout
+from pipeline.evaluate import EVAL_SEED, controller_env, rollout
 from sim.env import KitchenEnv
 from sim.experts import PLACE_ITEMS
-from sim.scene import GRIPPER_MAX
+from sim.scene import ARM_JOINTS, GRIPPER_MAX
 
 CLOSED_BELOW = GRIPPER_MAX / 2  # a commanded opening below this is the grasp
+GRIPPER = len(ARM_JOINTS)  # the action's gripper opening follows the joint targets
 
 
 @dataclass(frozen=True)
@@ -41,15 +42,14 @@ def probe_grasps(controller, skill: str, episodes: int = 20, seed: int = EVAL_SE
         raise ValueError(f"probe measures the grasp of pick-and-place skills ({', '.join(PLACE_ITEMS)}), "
                          f"not {skill!r}")
     item = PLACE_ITEMS[skill]
-    env = env or KitchenEnv(skill, obs_type="pixels_agent_pos" if getattr(controller, "uses_cameras", False)
-                            else "state")
+    env = env or controller_env(controller, skill)
     probes = []
     for i in range(episodes):
         grasp: dict = {"steps": 0}
 
         def on_step(obs, action, info) -> None:
             grasp["steps"] += 1
-            if "offset" not in grasp and action[7] < CLOSED_BELOW:
+            if "offset" not in grasp and action[GRIPPER] < CLOSED_BELOW:
                 offset = (env.kitchen.ee_pose()[0] - env.kitchen.object_pose(item)[0]) * 1000
                 grasp.update(step=grasp["steps"], offset=tuple(float(v) for v in offset))
 
