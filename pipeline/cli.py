@@ -110,11 +110,13 @@ def _cmd_probe(args: argparse.Namespace) -> None:
 
     probes = probe_grasps(library_controller(args.library or SHIPPED_LIBRARY, args.skill), args.skill, args.n, args.seed)
     table = Table("seed", "success", "closed at step", "TCP - item x, y, z (mm)", "beside (mm)",
-                  title=f"{args.skill}: where the fingers closed")
+                  "planned from the expert's states, beside (mm)",
+                  title=f"{args.skill}: where the fingers closed, and where the policy plans the grasp open loop")
     for p in probes:
         offset = "never closed" if p.offset_mm is None else ", ".join(f"{v:+.1f}" for v in p.offset_mm)
         beside = "" if p.beside_mm is None else f"{p.beside_mm:.1f}"
-        table.add_row(str(p.seed), "yes" if p.success else "no", str(p.step or ""), offset, beside)
+        planned = "" if p.planned_beside_mm is None else f"{p.planned_beside_mm:.1f}"
+        table.add_row(str(p.seed), "yes" if p.success else "no", str(p.step or ""), offset, beside, planned)
     Console().print(table)
     print(probe_summary(args.skill, probes))
 

@@ -70,14 +70,20 @@ class PolicyController:
             return learned[self.skill]
         return get_skill(self.skill).description if self.skill else ""
 
+    def _batch(self, obs: dict[str, Any]) -> dict[str, Any]:
+        return self.pre({**preprocess_observation(obs), "task": [self._task()]})
+
     @torch.no_grad()
     def act(self, obs: dict[str, Any]) -> np.ndarray:
-        batch = preprocess_observation(obs)
-        batch["task"] = [self._task()]
-        batch = self.pre(batch)
-        action = self.policy.select_action(batch)
-        action = self.post(action)
+        action = self.post(self.policy.select_action(self._batch(obs)))
         return action.squeeze(0).cpu().numpy().astype(np.float32)
+
+    @torch.no_grad()
+    def plan(self, obs: dict[str, Any]) -> np.ndarray:
+        """The action chunk the policy predicts from `obs` (chunk_size x action), executing nothing and
+        leaving the policy's action queue as it was."""
+        chunk = self.post(self.policy.predict_action_chunk(self._batch(obs)))
+        return chunk.squeeze(0).cpu().numpy().astype(np.float32)
 
 
 @dataclass

@@ -120,6 +120,7 @@ class Kitchen:
             "body_gravcomp": m.body_gravcomp.copy(),
         }
         self._renderer: mujoco.Renderer | None = None
+        self._fk_data: mujoco.MjData | None = None
         self.tool: str | None = None
         self.progress = Progress()
         self.skill: str | None = None
@@ -153,6 +154,17 @@ class Kitchen:
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, self.data.site_xmat[self._tcp])
         return self.data.site_xpos[self._tcp].copy(), quat
+
+    def tcp_position_at(self, joints: np.ndarray) -> np.ndarray:
+        """Where the TCP would be with the arm at `joints` (its 7 angles, rad; more values are ignored),
+        the scene left as it is: forward kinematics on a scratch copy of the state."""
+        if self._fk_data is None:
+            self._fk_data = mujoco.MjData(self.model)
+        fk = self._fk_data
+        fk.qpos[:] = self.data.qpos
+        fk.qpos[self._arm_qadr] = np.asarray(joints)[:len(self._arm_qadr)]
+        mujoco.mj_kinematics(self.model, fk)
+        return fk.site_xpos[self._tcp].copy()
 
     def ee_rotation(self) -> np.ndarray:
         return self.data.site_xmat[self._tcp].reshape(3, 3).copy()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pipeline.agent.robot import Robot
@@ -165,3 +166,21 @@ def test_probe_finds_the_scripted_grasp_on_the_item() -> None:
     assert probe_summary("place_lettuce", probes).startswith("place_lettuce: 2/2")
     with pytest.raises(ValueError, match="pick-and-place"):
         probe_grasps(ExpertController(env), "slice_cheese", 1, env=env)
+    assert all(p.planned_mm is None for p in probes)  # the expert plans no chunk
+
+
+def test_probe_plans_the_grasp_from_the_experts_states_with_the_shipped_base() -> None:
+    """The open-loop half of `colada probe`: fed the scripted expert's states, the shipped base plans the
+    lettuce grasp on the leaf (README: within millimetres in scenes where its own closed loop misses),
+    and forward kinematics of a joint target is where the TCP goes."""
+    from pipeline.evaluate import controller_env, library_controller
+    from pipeline.probe import planned_grasp
+    from pipeline.skill_library import SHIPPED_LIBRARY
+
+    controller = library_controller(SHIPPED_LIBRARY, "place_lettuce")
+    env = controller_env(controller, "place_lettuce")
+    env.reset(seed=100_000, options={"skill": "place_lettuce"})
+    kitchen = env.kitchen
+    np.testing.assert_allclose(kitchen.tcp_position_at(kitchen.joint_state()), kitchen.ee_pose()[0], atol=1e-9)
+    planned = planned_grasp(controller, "place_lettuce", 100_000, env)
+    assert planned is not None and np.hypot(*planned[:2]) < 8.0, planned
