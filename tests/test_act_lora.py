@@ -240,3 +240,26 @@ def test_environment_state_is_standardised_except_where_pretraining_never_moved_
     out = pre({"observation.state": torch.zeros(1, 2), "observation.environment_state": env,
                "task": ["t"]})["observation.environment_state"]
     assert torch.allclose(out, torch.tensor([[2.0, 0.012 + 1e-4, 0.75]]), atol=1e-4)
+
+
+def test_state_noise_blurs_the_joints_in_training_only(two_task_dataset):
+    """`state_noise_std` adds Gaussian noise of that std to the normalised joints the network sees in
+    training (against the copycat shortcut, see ActLoraConfig), never at inference, and leaves the
+    caller's batch as it was."""
+    policy = tiny_policy(two_task_dataset.meta, state_noise_std=0.5)
+    batch = {**batch_of(two_task_dataset, policy, n=8), "task": [TASKS[0]] * 8}  # one adapter, one pass
+    clean = batch["observation.state"].clone()
+    seen: list[torch.Tensor] = []
+    inner = policy.model.forward
+    policy.model.forward = lambda b: (seen.append(b["observation.state"].clone()), inner(b))[1]
+
+    policy.train()
+    policy.forward(batch)
+    noise = seen[-1] - clean
+    assert 0.35 < noise.std().item() < 0.65 and noise.abs().min() > 0
+    torch.testing.assert_close(batch["observation.state"], clean)
+    policy.eval()
+    policy.predict_action_chunk(batch)
+    torch.testing.assert_close(seen[-1], clean)
+    with pytest.raises(ValueError, match="state_noise_std"):
+        tiny_policy(two_task_dataset.meta, state_noise_std=-0.1)

@@ -63,6 +63,11 @@ class ActLoraConfig(ACTConfig):
             never moved (a parked tool's height, the butter coverage before any skill spreads butter)
             would otherwise turn physics jitter, or a new skill's first change of it, into inputs of
             thousands (see `processor_act_lora.floor_environment_stats`).
+        state_noise_std: Std of Gaussian noise added to the normalised `observation.state` (the arm's
+            joints) in training only. Scripted demonstrations move smoothly, so the joints mid-motion
+            foretell where the arm is going and a policy can learn to continue its own motion instead of
+            reading the object it should go to (the "copycat" shortcut of behaviour cloning); blurred
+            joints make the object poses the informative input. 0 turns it off.
     """
 
     n_obs_steps: int = 1
@@ -90,11 +95,14 @@ class ActLoraConfig(ACTConfig):
     train_base: bool = True
     normalization_mapping: dict[str, NormalizationMode] = field(default_factory=lambda: dict(NORMALIZATION_WITH_ENV))
     env_std_floor: float = 1e-3
+    state_noise_std: float = 0.0
 
     def __post_init__(self):
         super().__post_init__()
         if self.env_std_floor < 0:
             raise ValueError(f"`env_std_floor` must be >= 0, got {self.env_std_floor}.")
+        if self.state_noise_std < 0:
+            raise ValueError(f"`state_noise_std` must be >= 0, got {self.state_noise_std}.")
         if self.lora_r < 1:
             raise ValueError(f"`lora_r` must be >= 1, got {self.lora_r}.")
         for name in self.skills:

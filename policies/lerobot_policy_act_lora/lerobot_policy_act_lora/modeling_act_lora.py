@@ -24,6 +24,7 @@ from torch import Tensor, nn
 from torch.func import functional_call
 
 from lerobot.policies.act.modeling_act import ACTPolicy
+from lerobot.utils.constants import OBS_STATE
 
 from .configuration_act_lora import ActLoraConfig, skill_slug, validate_skill_name
 
@@ -384,6 +385,9 @@ class ActLoraPolicy(ACTPolicy):
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         n = self._batch_size(batch)
+        if self.training and self.config.state_noise_std > 0 and OBS_STATE in batch:
+            noise = self.config.state_noise_std * torch.randn_like(batch[OBS_STATE])
+            batch = {**batch, OBS_STATE: batch[OBS_STATE] + noise}
         groups = self._skill_groups(batch, n)
         if len(groups) == 1:
             self._activate(groups[0][0])
