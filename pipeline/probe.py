@@ -1,7 +1,9 @@
 """`colada probe`: where a pick-and-place skill's fingers close, relative to the item, over evaluation
 rollouts of the policy's own actions. A grasp beside the item is a position error of the policy; a grasp
-on the item that still fails is something else (the carry, the placement). README's "Where it fails
-now" was measured this way."""
+on the item that still fails is something else (the carry, the placement). Beside each closed-loop grasp
+stands the grasp the policy plans from the scripted expert's states in the same scene, which tells a
+wrong mapping from the scene apart from the policy's own states leading it off. README's "Where it fails
+now" and session 9's account were measured this way."""
 
 from __future__ import annotations
 

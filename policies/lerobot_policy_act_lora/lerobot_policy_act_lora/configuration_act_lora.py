@@ -67,7 +67,8 @@ class ActLoraConfig(ACTConfig):
             joints) in training only. Scripted demonstrations move smoothly, so the joints mid-motion
             foretell where the arm is going and a policy can learn to continue its own motion instead of
             reading the object it should go to (the "copycat" shortcut of behaviour cloning); blurred
-            joints make the object poses the informative input. 0 turns it off.
+            joints make the object poses the informative input. 0 turns it off: on the kitchen's base,
+            0.1 left place_lettuce where it was and stopped the sawing (README, "Pretraining and skills").
     """
 
     n_obs_steps: int = 1
