@@ -135,7 +135,8 @@ class RecordingSession:
                     control = controls[0]
                     break
                 action = source.act(obs)
-                writer.log_action(_ns(k.time), action, source.ee_target)
+                label = source.label
+                writer.log_action(_ns(k.time), action if label is None else label, source.ee_target)
                 obs, _, terminated, truncated, info = self.env.step(action)
                 self._log_obs(writer, obs)
                 success = bool(info.get("is_success", False))  # the outcome is the final state's
@@ -200,13 +201,16 @@ def record(
     max_steps: int | None = None,
     operator: str = "",
     notes: str = "",
+    env: Any = None,
 ) -> list[EpisodeResult]:
     """Record ``n`` kept episodes of ``skill`` (default folder ``recordings/<skill>``, appending).
 
     Seeds default to the episode index, so a resumed session continues with fresh scenes. Prints one
-    line per episode with its outcome, then a summary line.
+    line per episode with its outcome, then a summary line. ``env``: the kitchen to record in (default: one
+    rendering every camera at ``image_size``; a state-only one records no camera).
     """
-    session = RecordingSession(skill, out_dir, image_size=image_size, image_format=image_format, operator=operator)
+    session = RecordingSession(skill, out_dir, image_size=image_size, image_format=image_format, operator=operator,
+                               env=env)
     source = make_source(device, noise, pause_probability) if isinstance(device, str) else device
     results: list[EpisodeResult] = []
     try:

@@ -42,6 +42,12 @@ class Source(abc.ABC):
         return None
 
     @property
+    def label(self) -> np.ndarray | None:
+        """The action to record for the step :meth:`act` just gave, when it is not the one executed (a
+        corrective source records its expert's action); None: record the executed action."""
+        return None
+
+    @property
     def done(self) -> bool:
         """The source has nothing more to do (e.g. the scripted plan is finished)."""
         return False
@@ -71,6 +77,48 @@ class ScriptedExpertSource(Source):
 
     def act(self, observation: dict) -> np.ndarray:
         return np.asarray(self._expert.act(), dtype=np.float32)
+
+    @property
+    def ee_target(self) -> tuple[np.ndarray, np.ndarray] | None:
+        return self._expert.ee_target if self._expert is not None else None
+
+    @property
+    def done(self) -> bool:
+        return bool(self._expert is not None and self._expert.done)
+
+
+class CorrectedPolicySource(Source):
+    """DAgger's data: a learned policy drives the arm and the scripted expert labels every state it
+    visits with the expert's own action at that step.
+
+    Cloned demonstrations only show states on the demonstrator's path; a policy that drifts a centimetre
+    off it meets states no demonstration labelled and keeps the offset (README, "Where it fails now").
+    Recorded this way, an episode holds exactly those states, each with the action that leads back to
+    the demonstrator's plan. The expert is the one the demonstrations came from, without noise: its plan
+    is made from the scene at the start and timed from there, so its label for step t is where its own
+    demonstration would command the arm at t. `controller` is anything with `reset(skill)` and
+    `act(observation)` (e.g. `pipeline.evaluate.PolicyController`)."""
+
+    device = "dagger"
+
+    def __init__(self, controller: Any) -> None:
+        self.controller = controller
+        self._expert = None
+        self._label: np.ndarray | None = None
+
+    def reset(self, kitchen: Any, skill: str, seed: int) -> None:
+        from sim.experts import make_expert
+
+        self._expert = make_expert(skill, kitchen, seed=seed)
+        self.controller.reset(skill)
+
+    def act(self, observation: dict) -> np.ndarray:
+        self._label = np.asarray(self._expert.act(), dtype=np.float32)
+        return np.asarray(self.controller.act(observation), dtype=np.float32)
+
+    @property
+    def label(self) -> np.ndarray | None:
+        return self._label
 
     @property
     def ee_target(self) -> tuple[np.ndarray, np.ndarray] | None:
