@@ -320,6 +320,8 @@ class FinetuneConfig:
     Args:
         skill: Skill name (folder name in datasets/ and in the library).
         dataset_root: Its dataset (default: `datasets_dir/<skill>`).
+        extra_dataset_roots: More datasets of the same skill that train with it, frames drawn from all
+            alike (DAgger's corrections, `pipeline.dagger`).
         datasets_dir: Folder of all skill datasets (used for the default and in error messages).
         library: Skill library holding the base (act_lora).
         policy_type: "act_lora", or "act" for the full fine-tuning baseline (`base_dir` -> `output_dir`).
@@ -334,6 +336,7 @@ class FinetuneConfig:
 
     skill: str
     dataset_root: Path | None = None
+    extra_dataset_roots: tuple[Path, ...] = ()
     datasets_dir: Path = Path("datasets")
     library: Path = Path("skills")
     policy_type: str = "act_lora"
@@ -379,11 +382,20 @@ def finetune(cfg: FinetuneConfig) -> TrainResult:
         raise ValueError(f"policy_type must be one of {POLICY_TYPES}, got {cfg.policy_type!r}.")
     ready = time.perf_counter()
     lib = SkillLibrary(cfg.library)
-    ds = open_skill_dataset(root)  # checks before the (slower) base load
+    roots = [root, *map(Path, cfg.extra_dataset_roots)]
+    for r in roots:
+        open_skill_dataset(r)  # checks before the (slower) base load
     policy, pre, _post = lib.load_base(cfg.device)
-    check_features(ds.meta, policy.config, root)
-    ds = open_skill_dataset(root, policy.config.chunk_size)
+    parts = []
+    for r in roots:
+        part = open_skill_dataset(r, policy.config.chunk_size)
+        check_features(part.meta, policy.config, r)
+        parts.append(part)
+    ds = parts[0]
     task = dataset_task(ds)
+    others = [f"{r} ({dataset_task(p)!r})" for r, p in zip(roots[1:], parts[1:]) if dataset_task(p) != task]
+    if others:
+        raise DatasetError(f"Datasets of one skill must share its task {task!r} ({root}); not so: {', '.join(others)}.")
     torch.manual_seed(cfg.seed)
     policy.add_skill(cfg.skill, task)
     policy.set_trainable(base=False, skills=[cfg.skill])
@@ -396,11 +408,13 @@ def finetune(cfg: FinetuneConfig) -> TrainResult:
     if cfg.cache_features or not cameras:
         t0 = time.perf_counter()
         if cameras:
-            cache = build_feature_cache(policy, pre, ds)
+            caches = [build_feature_cache(policy, pre, part) for part in parts]
         else:
-            cache = normalised_frames(pre, ds, list(policy.config.input_features), policy.config.chunk_size)
+            caches = [normalised_frames(pre, part, list(policy.config.input_features), policy.config.chunk_size)
+                      for part in parts]
+        cache = {k: torch.cat([c[k] for c in caches]) for k in caches[0]}
         cache_s = time.perf_counter() - t0
-        n = len(ds)
+        n = len(cache["action"])
 
         def next_batch(_step: int) -> dict:
             idx = torch.randint(n, (min(cfg.batch_size, n),), generator=gen)
@@ -410,22 +424,34 @@ def finetune(cfg: FinetuneConfig) -> TrainResult:
             result = _train_loop(policy, next_batch, cfg.steps, optimizer, f"finetune {cfg.skill}")
     else:
         cache_s = 0.0
-        loader = _loader(ds, cfg.batch_size, 0, cfg.seed)
+        loader = _loader(torch.utils.data.ConcatDataset(parts), cfg.batch_size, 0, cfg.seed)
         result = _train_loop(policy, lambda _s: pre(next(loader)), cfg.steps, optimizer, f"finetune {cfg.skill}")
     policy.eval()
-    training = {"phase": "finetune", **{k: (str(v) if isinstance(v, Path) else v)
-                                         for k, v in dataclasses.asdict(cfg).items()},
+    training = {"phase": "finetune", **{k: _record_value(v) for k, v in dataclasses.asdict(cfg).items()},
                 "seconds": round(result.seconds, 2), "step_ms": round(1000 * result.step_seconds, 2),
                 "feature_cache_s": round(cache_s, 2), "first_loss": result.first_loss,
                 "final_loss": result.final_loss, "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}
-    info = lib.register_skill(policy, cfg.skill, dataset=_dataset_info(ds, root), training=training)
+    dataset = _dataset_info(ds, root)
+    if len(parts) > 1:
+        dataset["extra"] = [_dataset_info(p, r) for p, r in zip(parts[1:], roots[1:])]
+    info = lib.register_skill(policy, cfg.skill, dataset=dataset, training=training)
     total = time.perf_counter() - ready
     result.extra = {"ready_to_registered_s": total, "feature_cache_s": cache_s, "skill_info": info}
-    print(f"finetune {cfg.skill}: {ds.meta.total_episodes} demos, {cfg.steps} steps in {result.seconds:.1f} s "
+    episodes = sum(p.meta.total_episodes for p in parts)
+    print(f"finetune {cfg.skill}: {episodes} episodes, {cfg.steps} steps in {result.seconds:.1f} s "
           f"({1000 * result.step_seconds:.1f} ms/step, features cached in {cache_s:.1f} s), loss "
           f"{result.first_loss:.3f} -> {result.final_loss:.3f}; registered {lib.skill_dir(cfg.skill)} "
           f"{total:.1f} s after the dataset was ready")
     return result
+
+
+def _record_value(value: Any) -> Any:
+    """A config value as skill.json stores it (paths as strings)."""
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, (list, tuple)):
+        return [_record_value(v) for v in value]
+    return value
 
 
 def _finetune_act_baseline(cfg: FinetuneConfig, root: Path) -> TrainResult:

@@ -106,6 +106,13 @@ def test_bad_datasets_and_names_are_clear_errors_and_leave_the_library_unchanged
     with pytest.raises(DatasetError, match=r"is empty \(0 episodes\)"):
         finetune(FinetuneConfig(skill="empty", datasets_dir=odd, library=pretrained.root, steps=1))
 
+    with pytest.raises(DatasetError, match=r"share its task 'pour the pepper'.*apply_butter \('apply butter on the bread'\)"):
+        finetune(FinetuneConfig(skill="pour_pepper", datasets_dir=skill_datasets, library=pretrained.root, steps=1,
+                                extra_dataset_roots=(skill_datasets / "apply_butter",)))
+    with pytest.raises(DatasetError, match=r"No LeRobot dataset at .*nowhere"):
+        finetune(FinetuneConfig(skill="pour_pepper", datasets_dir=skill_datasets, library=pretrained.root, steps=1,
+                                extra_dataset_roots=(tmp_path / "nowhere",)))
+
     for bad in ("../x", "a/b", "_base"):
         with pytest.raises(ValueError, match="Invalid skill name"):
             finetune(FinetuneConfig(skill=bad, datasets_dir=skill_datasets, library=pretrained.root, steps=1))
