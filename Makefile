@@ -9,7 +9,7 @@ export PYOPENGL_PLATFORM ?= egl
 PYTHON312 ?= $(shell for p in python3.12 $$(pyenv root 2>/dev/null)/versions/3.12*/bin/python3.12 $$HOME/.pyenv/versions/3.12*/bin/python3.12; do \
   $$p -c 'import sys; sys.exit(sys.version_info[:2] != (3, 12))' >/dev/null 2>&1 && { echo $$p; break; }; done)
 
-.PHONY: help install test demo bench-sim record convert recover push pull bench-data pretrain finetune eval push-skill pull-skill bench-policy bench-skill chat study agent-calibrate viz viz-mcap
+.PHONY: help install test demo bench-sim record convert recover push pull bench-data pretrain finetune dagger eval push-skill pull-skill bench-policy bench-skill chat study agent-calibrate viz viz-mcap
 POLICY ?= act_lora
 help:
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -53,6 +53,9 @@ pretrain: ## record, convert and pretrain the base: make pretrain [SKILLS="place
 
 finetune: ## learn a new skill: make finetune SKILL=apply_butter [POLICY=act]
 	HF_HUB_OFFLINE=1 $(BIN)/colada finetune $(SKILL) --policy $(POLICY)
+
+dagger: ## retrain a kitchen skill on its own rollouts, labelled by the scripted expert: make dagger SKILL=place_lettuce [ROUNDS=1]
+	HF_HUB_OFFLINE=1 $(BIN)/colada dagger $(SKILL) --rounds $(or $(ROUNDS),1)
 
 eval: ## rollouts with the skill's adapter: make eval SKILL=apply_butter [N=20] [POLICY=act]
 	HF_HUB_OFFLINE=1 $(BIN)/colada eval $(SKILL) -n $(or $(N),20) --policy $(POLICY)

@@ -100,6 +100,13 @@ def _cmd_eval(args: argparse.Namespace) -> None:
         evaluate_library_skill(args.skill, args.library, args.n)
 
 
+def _cmd_dagger(args: argparse.Namespace) -> None:
+    from pipeline.dagger import DaggerConfig, run_dagger
+
+    run_dagger(DaggerConfig(skill=args.skill, library=args.library, rounds=args.rounds, episodes=args.n,
+                            steps=args.steps, eval_episodes=args.eval))
+
+
 def _cmd_probe(args: argparse.Namespace) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -273,6 +280,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("skill")
     p.add_argument("-n", type=int, default=20)
     policy_args(p)
+    p = add("dagger", _cmd_dagger, "retrain a kitchen skill's adapter on its own rollouts, labelled by the scripted expert")
+    p.add_argument("skill")
+    p.add_argument("--rounds", type=int, default=1)
+    p.add_argument("-n", type=int, default=100, help="rollouts recorded per round")
+    p.add_argument("--steps", type=int, default=4000, help="training steps per round")
+    p.add_argument("--eval", type=int, default=20, help="evaluation rollouts after each round (0: none)")
+    p.add_argument("--library", type=Path, default=Path("skills"))
     p = add("probe", _cmd_probe, "where a pick-and-place skill's fingers close relative to the item, per rollout")
     p.add_argument("skill")
     p.add_argument("-n", type=int, default=20)

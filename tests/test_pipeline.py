@@ -184,3 +184,48 @@ def test_probe_plans_the_grasp_from_the_experts_states_with_the_shipped_base() -
     np.testing.assert_allclose(kitchen.tcp_position_at(kitchen.joint_state()), kitchen.ee_pose()[0], atol=1e-9)
     planned = planned_grasp(controller, "place_lettuce", 100_000, env)
     assert planned is not None and np.hypot(*planned[:2]) < 8.0, planned
+
+
+def test_dagger_records_the_policys_states_with_the_experts_labels(workspace: KitchenPretrainConfig,
+                                                                     tmp_path: Path) -> None:
+    """One DAgger round on the tiny base: the (untrained) adapter drives the arm, the recording holds the
+    joints it reached and, as actions, what the scripted expert commands in that scene at each step; the
+    failed rollout is kept as a dataset of its own, and the adapter is trained again on both datasets."""
+    import shutil
+
+    from pipeline.dagger import DaggerConfig, corrections_root, run_dagger
+    from sim.env import KitchenEnv
+    from sim.experts import make_expert
+
+    skill = "place_bread"
+    shutil.copytree(workspace.library, tmp_path / "skills")
+    shutil.copytree(workspace.datasets_dir / skill, tmp_path / "datasets" / skill)
+    lib = SkillLibrary(tmp_path / "skills")
+    weights = lib.skill_dir(skill) / "adapter_model.safetensors"
+    base, adapter = lib.base_hash(), weights.read_bytes()
+    cfg = DaggerConfig(skill=skill, library=lib.root, episodes=1, steps=2, batch_size=4,
+                       recordings_dir=tmp_path / "recordings", datasets_dir=tmp_path / "datasets")
+    (done,) = run_dagger(cfg)
+    assert done.rollouts == 1 and done.rollout_successes == 0 and len(done.training.losses) == 2
+
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    corrections = corrections_root(cfg)
+    assert len(list((tmp_path / "recordings" / "dagger" / skill).glob("episode_*.mcap"))) == 1
+    frames = LeRobotDataset(f"local/{skill}", root=corrections).hf_dataset.with_format("numpy")
+    labels, reached = np.stack(frames["action"]), np.stack(frames["observation.state"])
+    env = KitchenEnv(skill, obs_type="state")
+    obs, _ = env.reset(seed=cfg.seed)
+    expert = make_expert(skill, env.kitchen, seed=cfg.seed)
+    wanted, expert_states = [], []
+    for _ in labels:
+        expert_states.append(obs["agent_pos"])
+        wanted.append(expert.act())
+        obs, *_ = env.step(wanted[-1])
+    np.testing.assert_allclose(labels, np.array(wanted), atol=1e-5)  # the expert's actions in that scene
+    assert np.abs(reached - np.array(expert_states)).max() > 0.05  # at the joints the policy reached
+    assert (corrections / "meta" / "info.json").is_file()
+    info = lib.skill_info(skill)
+    assert info.dataset["extra"][0]["path"] == str(corrections) and info.dataset["extra"][0]["episodes"] == 1
+    assert info.training["phase"] == "finetune" and weights.read_bytes() != adapter  # retrained ...
+    assert lib.base_hash() == base  # ... on the base as it was
