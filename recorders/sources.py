@@ -87,7 +87,7 @@ class ScriptedExpertSource(Source):
         return bool(self._expert is not None and self._expert.done)
 
 
-class CorrectedPolicySource(Source):
+class CorrectedPolicySource(ScriptedExpertSource):
     """DAgger's data: a learned policy drives the arm and the scripted expert labels every state it
     visits with the expert's own action at that step.
 
@@ -102,28 +102,18 @@ class CorrectedPolicySource(Source):
     device = "dagger"
 
     def __init__(self, controller: Any) -> None:
+        super().__init__()
         self.controller = controller
-        self._expert = None
         self._label: np.ndarray | None = None
 
     def reset(self, kitchen: Any, skill: str, seed: int) -> None:
-        from sim.experts import make_expert
-
-        self._expert = make_expert(skill, kitchen, seed=seed)
+        super().reset(kitchen, skill, seed)
         self.controller.reset(skill)
 
     def act(self, observation: dict) -> np.ndarray:
-        self._label = np.asarray(self._expert.act(), dtype=np.float32)
+        self._label = super().act(observation)
         return np.asarray(self.controller.act(observation), dtype=np.float32)
 
     @property
     def label(self) -> np.ndarray | None:
         return self._label
-
-    @property
-    def ee_target(self) -> tuple[np.ndarray, np.ndarray] | None:
-        return self._expert.ee_target if self._expert is not None else None
-
-    @property
-    def done(self) -> bool:
-        return bool(self._expert is not None and self._expert.done)
