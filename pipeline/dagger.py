@@ -86,7 +86,9 @@ def run_dagger(cfg: DaggerConfig) -> list[DaggerRound]:
                          env=controller_env(controller, cfg.skill))
         # Every rollout is kept: a failed one holds the states the demonstrations lacked, each labelled
         # with the expert's action.
-        convert(cfg.skill, folder, ConvertConfig(datasets_dir=corrections_root(cfg).parent, only_success=False))
+        topics = "colada" if controller.uses_cameras else "colada_state"
+        convert(cfg.skill, folder, ConvertConfig(datasets_dir=corrections_root(cfg).parent, topic_map=topics,
+                                                 video=False, only_success=False))
         training = finetune(FinetuneConfig(skill=cfg.skill, dataset_root=demonstrations,
                                            extra_dataset_roots=(corrections_root(cfg),), library=cfg.library,
                                            steps=cfg.steps, batch_size=cfg.batch_size, lr=cfg.lr))

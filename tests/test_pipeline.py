@@ -212,7 +212,9 @@ def test_dagger_records_the_policys_states_with_the_experts_labels(workspace: Ki
 
     corrections = corrections_root(cfg)
     assert len(list((tmp_path / "recordings" / "dagger" / skill).glob("episode_*.mcap"))) == 1
-    frames = LeRobotDataset(f"local/{skill}", root=corrections).hf_dataset.with_format("numpy")
+    corrected = LeRobotDataset(f"local/{skill}", root=corrections)
+    assert not corrected.meta.camera_keys  # the base reads no camera: the kitchen rendered none
+    frames = corrected.hf_dataset.with_format("numpy")
     labels, reached = np.stack(frames["action"]), np.stack(frames["observation.state"])
     env = KitchenEnv(skill, obs_type="state")
     obs, _ = env.reset(seed=cfg.seed)
