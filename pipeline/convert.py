@@ -326,6 +326,9 @@ def read_episode_log(root: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
 
 
+MAX_LISTED_REJECTIONS = 5  # bad files a ConversionError's message names (its `rejected` holds all)
+
+
 def convert(
     skill: str, recordings: str | Path | Iterable[str | Path] | None = None, config: ConvertConfig | None = None
 ) -> ConvertReport:
@@ -367,7 +370,10 @@ def convert(
             _stage_png(ep, cfg.png_compress_level)
         episodes.append((ep, features))
     if report.rejected and not cfg.skip_invalid:
-        listing = "; ".join(f"{p}: {why}" for p, why in report.rejected)
+        shown = MAX_LISTED_REJECTIONS
+        listing = "; ".join(f"{p}: {why}" for p, why in report.rejected[:shown])
+        if len(report.rejected) > shown:  # a folder of 100 alike files would make a 30 kB message
+            listing += f"; and {len(report.rejected) - shown} more (ConversionError.rejected lists every one)"
         raise ConversionError(f"{len(report.rejected)} bad recording(s), nothing written: {listing}", report.rejected)
     if episodes:
         first, features = episodes[0]

@@ -344,6 +344,21 @@ def test_bad_input_names_file_and_problem_and_writes_nothing(tmp_path, case):
     _assert_nothing_written(datasets)
 
 
+def test_many_bad_files_are_named_in_a_short_message(tmp_path):
+    """A folder of recordings that all fail alike (here 7 empty files) gives a message naming the first
+    five and counting the rest; the error's `rejected` still lists every file."""
+    from pipeline.convert import MAX_LISTED_REJECTIONS
+
+    folder = tmp_path / "bad"
+    folder.mkdir()
+    for i in range(MAX_LISTED_REJECTIONS + 2):
+        (folder / f"episode_{i:06d}.mcap").write_bytes(b"")
+    with pytest.raises(ConversionError, match=r"^7 bad recording\(s\), nothing written: .*; and 2 more") as err:
+        convert("place_bread", folder, ConvertConfig(datasets_dir=tmp_path / "ds", video=False))
+    assert str(err.value).count("episode_") == MAX_LISTED_REJECTIONS and len(err.value.rejected) == 7
+    _assert_nothing_written(tmp_path / "ds")
+
+
 def test_skip_invalid_converts_the_rest(tmp_path):
     cases = _bad_cases(tmp_path)
     write_episode(tmp_path / "bad" / "ok.mcap", steps=10)
