@@ -46,7 +46,7 @@ class SimRobotConfig:
     demo_noise: float = 0.002
     """The stand-in demonstrator's waypoint noise (m): demonstrations are not identical."""
     image_size: int = 96
-    finetune_steps: int = 1500
+    finetune_steps: int = FinetuneConfig.steps
     finetune_batch_size: int = 16
     device: str = "cpu"
     execute_timeout_steps: int | None = None

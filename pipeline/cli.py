@@ -29,8 +29,9 @@ def _cmd_demo(args: argparse.Namespace) -> None:
     from pipeline.demo import DemoConfig, run_demo
     from pipeline.skill_library import SHIPPED_LIBRARY
 
+    steps = {} if args.finetune_steps is None else {"finetune_steps": args.finetune_steps}
     run_demo(DemoConfig(output=Path(args.output), library=args.library or SHIPPED_LIBRARY, seed=args.seed,
-                        demos=args.demos, finetune_steps=args.finetune_steps, video=not args.no_video))
+                        demos=args.demos, video=not args.no_video, **steps))
 
 
 def _cmd_record(args: argparse.Namespace) -> None:
@@ -84,11 +85,12 @@ def _cmd_pretrain(args: argparse.Namespace) -> None:
 def _cmd_finetune(args: argparse.Namespace) -> None:
     from pipeline.train import FinetuneConfig, finetune
 
+    steps = {} if args.steps is None else {"steps": args.steps}
     if args.policy == "act":
-        finetune(FinetuneConfig(skill=args.skill, policy_type="act", base_dir=args.act_dir, steps=args.steps,
-                                output_dir=args.act_dir.parent / f"act_{args.skill}", device=args.device))
+        finetune(FinetuneConfig(skill=args.skill, policy_type="act", base_dir=args.act_dir,
+                                output_dir=args.act_dir.parent / f"act_{args.skill}", device=args.device, **steps))
     else:
-        finetune(FinetuneConfig(skill=args.skill, library=args.library, steps=args.steps, device=args.device))
+        finetune(FinetuneConfig(skill=args.skill, library=args.library, device=args.device, **steps))
 
 
 def _cmd_eval(args: argparse.Namespace) -> None:
@@ -274,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     policy_args(p)
     p = add("finetune", _cmd_finetune, "learn a new skill's adapter from datasets/<skill> and register it")
     p.add_argument("skill")
-    p.add_argument("--steps", type=int, default=1500)
+    p.add_argument("--steps", type=int, default=None, help="optimiser steps [FinetuneConfig.steps, 4000]")
     policy_args(p)
     p = add("eval", _cmd_eval, "rollouts of a skill with its adapter; success rate with a Wilson 95%% interval")
     p.add_argument("skill")
@@ -348,7 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the pretrained skill library it starts from (copied, never modified) [the shipped base]")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--demos", type=int, default=5)
-    p.add_argument("--finetune-steps", type=int, default=1500)
+    p.add_argument("--finetune-steps", type=int, default=None, help="[FinetuneConfig.steps, 4000]")
     p.add_argument("--no-video", action="store_true")
     return parser
 

@@ -22,6 +22,7 @@ from pipeline.agent.session_log import read_log
 from pipeline.agent.users import ScriptedUser
 from pipeline.agent_robot import SimRobot, SimRobotConfig, copy_library
 from pipeline.skill_library import SHIPPED_LIBRARY
+from pipeline.train import FinetuneConfig
 from pipeline.video_backend import quiet_ffmpeg
 
 
@@ -39,7 +40,7 @@ class DemoConfig:
     library: Path = SHIPPED_LIBRARY
     """The pretrained skill library to start from (copied, never modified)."""
     demos: int = 5
-    finetune_steps: int = 1500
+    finetune_steps: int = FinetuneConfig.steps
     seed: int = 0
     """Scene layout of both sessions."""
     video: bool = True

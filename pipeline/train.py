@@ -326,7 +326,9 @@ class FinetuneConfig:
         library: Skill library holding the base (act_lora).
         policy_type: "act_lora", or "act" for the full fine-tuning baseline (`base_dir` -> `output_dir`).
         base_dir / output_dir: Baseline checkpoint in and out ("act" only).
-        steps: Optimiser steps.
+        steps: Optimiser steps. On the kitchen's `apply_butter` from 5 demonstrations (a fresh adapter on
+            the shipped base, 40 rollouts each): 1500 steps 16/40, 4000 25/40, 8000 23/40 (README,
+            "Pretraining and skills"); 4000 take about 2 minutes on 2 CPU cores.
         batch_size: Samples per step.
         lr: Learning rate of the new adapter (LoRA trains well at ~10x the base's rate).
         cache_features: Compute the frozen ResNet's features once per frame (no image augmentation).
@@ -342,7 +344,7 @@ class FinetuneConfig:
     policy_type: str = "act_lora"
     base_dir: Path | None = None
     output_dir: Path | None = None
-    steps: int = 1000
+    steps: int = 4000
     batch_size: int = 16
     lr: float = 1e-3
     cache_features: bool = True
