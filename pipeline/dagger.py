@@ -11,7 +11,10 @@ the skill's adapter again, from a fresh start, on the demonstrations and all cor
 and every other adapter stay as they are.
 
 This needs an expert that can label any state, so it is for the simulated kitchen's skills; a person's
-corrections (HG-DAgger) would come in through the same recorder."""
+corrections (HG-DAgger) would need a source that records them the same way. Measured on `place_lettuce`
+(README, "Pretraining and skills", session 10): two rounds did not raise its success (39/80 and 38/80
+against the shipped adapter's 47/80). The expert's labels are timed from the episode's start, not
+replanned from the visited state, which is the likeliest reason."""
 
 from __future__ import annotations
 
@@ -45,7 +48,7 @@ class DaggerConfig:
     """Rollouts go to `recordings_dir/dagger/<skill>/`, appended round after round."""
     datasets_dir: Path = Path("datasets")
     """The demonstrations are `datasets_dir/<skill>/`; the corrections become `datasets_dir/dagger/<skill>/`."""
-    steps: int = 4000
+    steps: int = FinetuneConfig.steps
     batch_size: int = 32
     lr: float = FinetuneConfig.lr
     eval_episodes: int = 0

@@ -379,14 +379,19 @@ def finetune(cfg: FinetuneConfig) -> TrainResult:
     validate_skill_name(cfg.skill)
     root = Path(cfg.dataset_root) if cfg.dataset_root else Path(cfg.datasets_dir) / cfg.skill
     if cfg.policy_type == "act":
+        if cfg.extra_dataset_roots:
+            raise ValueError("extra_dataset_roots is for act_lora adapters; the stock ACT baseline trains on one dataset.")
         return _finetune_act_baseline(cfg, root)
     if cfg.policy_type != "act_lora":
         raise ValueError(f"policy_type must be one of {POLICY_TYPES}, got {cfg.policy_type!r}.")
     ready = time.perf_counter()
     lib = SkillLibrary(cfg.library)
     roots = [root, *map(Path, cfg.extra_dataset_roots)]
-    for r in roots:
-        open_skill_dataset(r)  # checks before the (slower) base load
+    tasks = [dataset_task(open_skill_dataset(r)) for r in roots]  # checks before the (slower) base load
+    task = tasks[0]
+    others = [f"{r} ({t!r})" for r, t in zip(roots[1:], tasks[1:]) if t != task]
+    if others:
+        raise DatasetError(f"Datasets of one skill must share its task {task!r} ({root}); not so: {', '.join(others)}.")
     policy, pre, _post = lib.load_base(cfg.device)
     parts = []
     for r in roots:
@@ -394,10 +399,6 @@ def finetune(cfg: FinetuneConfig) -> TrainResult:
         check_features(part.meta, policy.config, r)
         parts.append(part)
     ds = parts[0]
-    task = dataset_task(ds)
-    others = [f"{r} ({dataset_task(p)!r})" for r, p in zip(roots[1:], parts[1:]) if dataset_task(p) != task]
-    if others:
-        raise DatasetError(f"Datasets of one skill must share its task {task!r} ({root}); not so: {', '.join(others)}.")
     torch.manual_seed(cfg.seed)
     policy.add_skill(cfg.skill, task)
     policy.set_trainable(base=False, skills=[cfg.skill])

@@ -109,6 +109,9 @@ def test_bad_datasets_and_names_are_clear_errors_and_leave_the_library_unchanged
     with pytest.raises(DatasetError, match=r"share its task 'pour the pepper'.*apply_butter \('apply butter on the bread'\)"):
         finetune(FinetuneConfig(skill="pour_pepper", datasets_dir=skill_datasets, library=pretrained.root, steps=1,
                                 extra_dataset_roots=(skill_datasets / "apply_butter",)))
+    with pytest.raises(ValueError, match="extra_dataset_roots is for act_lora adapters"):
+        finetune(FinetuneConfig(skill="pour_pepper", datasets_dir=skill_datasets, policy_type="act", steps=1,
+                                extra_dataset_roots=(skill_datasets / "pour_pepper",)))
     with pytest.raises(DatasetError, match=r"No LeRobot dataset at .*nowhere"):
         finetune(FinetuneConfig(skill="pour_pepper", datasets_dir=skill_datasets, library=pretrained.root, steps=1,
                                 extra_dataset_roots=(tmp_path / "nowhere",)))
