@@ -24,7 +24,7 @@ from pathlib import Path
 
 from pipeline.convert import ConvertConfig, convert
 from pipeline.evaluate import EvalResult, controller_env, evaluate, library_controller
-from pipeline.train import FinetuneConfig, TrainResult, finetune
+from pipeline.train import FinetuneConfig, TrainResult, finetune, open_skill_dataset
 from recorders.session import record
 from recorders.sources import CorrectedPolicySource
 from sim.skills import get_skill
@@ -77,6 +77,7 @@ def run_dagger(cfg: DaggerConfig) -> list[DaggerRound]:
     """`cfg.rounds` rounds of roll out, label, aggregate and retrain; prints one line per round."""
     get_skill(cfg.skill)
     demonstrations = Path(cfg.datasets_dir) / cfg.skill
+    open_skill_dataset(demonstrations)  # refused (DatasetError) before any rollout is recorded
     folder = Path(cfg.recordings_dir) / "dagger" / cfg.skill
     rounds = []
     for i in range(cfg.rounds):

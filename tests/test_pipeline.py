@@ -191,6 +191,7 @@ def test_dagger_records_the_policys_states_with_the_experts_labels(workspace: Ki
     """One DAgger round on the tiny base: the (untrained) adapter drives the arm, the recording holds the
     joints it reached and, as actions, what the scripted expert commands in that scene at each step; the
     failed rollout is kept as a dataset of its own, and the adapter is trained again on both datasets."""
+    import dataclasses
     import shutil
 
     from pipeline.dagger import DaggerConfig, corrections_root, run_dagger
@@ -205,6 +206,11 @@ def test_dagger_records_the_policys_states_with_the_experts_labels(workspace: Ki
     base, adapter = lib.base_hash(), weights.read_bytes()
     cfg = DaggerConfig(skill=skill, library=lib.root, episodes=1, steps=2, batch_size=4,
                        recordings_dir=tmp_path / "recordings", datasets_dir=tmp_path / "datasets")
+    from pipeline.train import DatasetError
+
+    with pytest.raises(DatasetError, match=r"No LeRobot dataset at .*nowhere.place_bread"):
+        run_dagger(dataclasses.replace(cfg, datasets_dir=tmp_path / "nowhere"))
+    assert not (tmp_path / "recordings").exists()  # refused before recording anything
     (done,) = run_dagger(cfg)
     assert done.rollouts == 1 and done.rollout_successes == 0 and len(done.training.losses) == 2
 
