@@ -4,7 +4,6 @@ ACT-LoRA base trains with one adapter per skill. Steps whose output exists are n
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import tempfile
@@ -13,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.convert import ConvertConfig, convert
-from pipeline.train import PretrainConfig, TrainResult, pretrain
+from pipeline.train import PretrainConfig, TrainResult, config_record, pretrain
 from recorders.session import record
 from sim.skills import SKILLS
 
@@ -120,11 +119,6 @@ def dataset_sizes(cfg: KitchenPretrainConfig) -> dict[str, dict[str, int]]:
     return sizes
 
 
-def _config_record(cfg: KitchenPretrainConfig) -> dict[str, Any]:
-    """The configuration as the manifest stores it (paths as strings)."""
-    return {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(cfg).items()}
-
-
 def manifest_path(cfg: KitchenPretrainConfig) -> Path:
     """Where `pretrain.json` lies: beside the ACT-LoRA base, or in the stock ACT policy's folder."""
     return (Path(cfg.library) / "_base" if cfg.policy_type == "act_lora" else Path(cfg.act_dir)) / "pretrain.json"
@@ -134,7 +128,7 @@ def write_manifest(cfg: KitchenPretrainConfig, result: TrainResult) -> Path:
     """The command, configuration, data, training figures and (ACT-LoRA) base hash, next to the policy."""
     manifest: dict[str, Any] = {
         "command": "make pretrain" + ("" if cfg.policy_type == "act_lora" else f" POLICY={cfg.policy_type}"),
-        "config": _config_record(cfg),
+        "config": config_record(cfg),
         "datasets": dataset_sizes(cfg),
         "training": {"steps": result.steps, "seconds": round(result.seconds, 1),
                      "first_loss": result.first_loss, "final_loss": result.final_loss},
@@ -174,7 +168,7 @@ def manifest_differences(path: Path, cfg: KitchenPretrainConfig) -> ManifestDiff
     if not path.is_file():
         return ManifestDifferences(settings=[f"no {path.name}"])
     manifest = json.loads(path.read_text())
-    wanted = json.loads(json.dumps(_config_record(cfg)))  # as read back: tuples become lists
+    wanted = json.loads(json.dumps(config_record(cfg)))  # as the manifest reads back
     # A setting the manifest lacks is one added since: that pretraining ran with the code before it.
     settings = [k for k in COMPARED_SETTINGS if manifest["config"].get(k, ...) != wanted[k]]
     datasets = []

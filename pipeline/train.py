@@ -430,7 +430,7 @@ def finetune(cfg: FinetuneConfig) -> TrainResult:
         loader = _loader(torch.utils.data.ConcatDataset(parts), cfg.batch_size, 0, cfg.seed)
         result = _train_loop(policy, lambda _s: pre(next(loader)), cfg.steps, optimizer, f"finetune {cfg.skill}")
     policy.eval()
-    training = {"phase": "finetune", **{k: _record_value(v) for k, v in dataclasses.asdict(cfg).items()},
+    training = {"phase": "finetune", **config_record(cfg),
                 "seconds": round(result.seconds, 2), "step_ms": round(1000 * result.step_seconds, 2),
                 "feature_cache_s": round(cache_s, 2), "first_loss": result.first_loss,
                 "final_loss": result.final_loss, "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}
@@ -448,8 +448,12 @@ def finetune(cfg: FinetuneConfig) -> TrainResult:
     return result
 
 
+def config_record(cfg: Any) -> dict[str, Any]:
+    """A config dataclass as skill.json and pretrain.json store it (paths as strings, sequences as lists)."""
+    return {k: _record_value(v) for k, v in dataclasses.asdict(cfg).items()}
+
+
 def _record_value(value: Any) -> Any:
-    """A config value as skill.json stores it (paths as strings)."""
     if isinstance(value, Path):
         return str(value)
     if isinstance(value, (list, tuple)):
