@@ -105,8 +105,9 @@ def _cmd_eval(args: argparse.Namespace) -> None:
 def _cmd_dagger(args: argparse.Namespace) -> None:
     from pipeline.dagger import DaggerConfig, run_dagger
 
+    steps = {} if args.steps is None else {"steps": args.steps}
     run_dagger(DaggerConfig(skill=args.skill, library=args.library, rounds=args.rounds, episodes=args.n,
-                            steps=args.steps, eval_episodes=args.eval))
+                            eval_episodes=args.eval, **steps))
 
 
 def _cmd_probe(args: argparse.Namespace) -> None:
@@ -286,7 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("skill")
     p.add_argument("--rounds", type=int, default=1)
     p.add_argument("-n", type=int, default=100, help="rollouts recorded per round")
-    p.add_argument("--steps", type=int, default=4000, help="training steps per round")
+    p.add_argument("--steps", type=int, default=None, help="training steps per round [FinetuneConfig.steps, 4000]")
     p.add_argument("--eval", type=int, default=20, help="evaluation rollouts after each round (0: none)")
     p.add_argument("--library", type=Path, default=Path("skills"))
     p = add("probe", _cmd_probe, "where a pick-and-place skill's fingers close relative to the item, per rollout")

@@ -370,10 +370,10 @@ def convert(
             _stage_png(ep, cfg.png_compress_level)
         episodes.append((ep, features))
     if report.rejected and not cfg.skip_invalid:
-        shown = MAX_LISTED_REJECTIONS
-        listing = "; ".join(f"{p}: {why}" for p, why in report.rejected[:shown])
-        if len(report.rejected) > shown:  # a folder of 100 alike files would make a 30 kB message
-            listing += f"; and {len(report.rejected) - shown} more (ConversionError.rejected lists every one)"
+        listing = "; ".join(f"{p}: {why}" for p, why in report.rejected[:MAX_LISTED_REJECTIONS])
+        more = len(report.rejected) - MAX_LISTED_REJECTIONS
+        if more > 0:  # a folder of 100 alike files would make a 30 kB message
+            listing += f"; and {more} more (ConversionError.rejected lists every one)"
         raise ConversionError(f"{len(report.rejected)} bad recording(s), nothing written: {listing}", report.rejected)
     if episodes:
         first, features = episodes[0]

@@ -194,7 +194,10 @@ def test_dagger_records_the_policys_states_with_the_experts_labels(workspace: Ki
     import dataclasses
     import shutil
 
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
     from pipeline.dagger import DaggerConfig, corrections_root, run_dagger
+    from pipeline.train import DatasetError
     from sim.env import KitchenEnv
     from sim.experts import make_expert
 
@@ -206,15 +209,11 @@ def test_dagger_records_the_policys_states_with_the_experts_labels(workspace: Ki
     base, adapter = lib.base_hash(), weights.read_bytes()
     cfg = DaggerConfig(skill=skill, library=lib.root, episodes=1, steps=2, batch_size=4,
                        recordings_dir=tmp_path / "recordings", datasets_dir=tmp_path / "datasets")
-    from pipeline.train import DatasetError
-
     with pytest.raises(DatasetError, match=r"No LeRobot dataset at .*nowhere.place_bread"):
         run_dagger(dataclasses.replace(cfg, datasets_dir=tmp_path / "nowhere"))
     assert not (tmp_path / "recordings").exists()  # refused before recording anything
     (done,) = run_dagger(cfg)
     assert done.rollouts == 1 and done.rollout_successes == 0 and len(done.training.losses) == 2
-
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     corrections = corrections_root(cfg)
     assert len(list((tmp_path / "recordings" / "dagger" / skill).glob("episode_*.mcap"))) == 1
