@@ -66,6 +66,9 @@ class KitchenPretrainConfig:
     env_std_floor: float = PretrainConfig.env_std_floor
     """Environment-state dimensions that vary less than this in the pretraining data stay in raw units;
     the others (object positions and yaws) are standardised (`ActLoraConfig.env_std_floor`)."""
+    env_std_from: str = PretrainConfig.env_std_from
+    """Standardise the environment state by its spread over the scenes ("scenes") or over all frames
+    ("frames", LeRobot's statistics); see `PretrainConfig.env_std_from`."""
     policy_type: str = "act_lora"
     """"act_lora" (the shared base + one adapter per skill, into `library`) or "act" (the stock ACT
     baseline, one policy for every skill, into `act_dir`)."""
@@ -98,7 +101,8 @@ def run_pretrain(cfg: KitchenPretrainConfig = KitchenPretrainConfig()) -> TrainR
     train_cfg = PretrainConfig(dataset_roots=roots, library=cfg.library, policy=policy, steps=cfg.steps,
                                batch_size=cfg.batch_size, device=cfg.device, policy_type=cfg.policy_type,
                                output_dir=cfg.act_dir, observation_keys=None if cfg.vision else STATE_KEYS,
-                               env_std_floor=cfg.env_std_floor, cosine_decay=cfg.cosine_decay)
+                               env_std_floor=cfg.env_std_floor, env_std_from=cfg.env_std_from,
+                               cosine_decay=cfg.cosine_decay)
     result = pretrain(train_cfg)
     write_manifest(cfg, result)
     return result
@@ -107,7 +111,7 @@ def run_pretrain(cfg: KitchenPretrainConfig = KitchenPretrainConfig()) -> TrainR
 # What makes two pretrainings comparable: the settings below and the size of every skill's dataset (a
 # change of the recorder or the demonstrators shows in the frame counts).
 COMPARED_SETTINGS = ("skills", "episodes", "seed", "noise", "steps", "batch_size", "vision", "policy", "env_std_floor",
-                     "cosine_decay")
+                     "env_std_from", "cosine_decay")
 
 
 def dataset_sizes(cfg: KitchenPretrainConfig) -> dict[str, dict[str, int]]:

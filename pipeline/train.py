@@ -204,6 +204,12 @@ class PretrainConfig:
         env_std_floor: Environment-state dimensions whose std is below this stay in raw units, the others
             are standardised (see `ActLoraConfig.env_std_floor`); the stock ACT baseline gets the same
             inputs, so the two differ only in how they learn.
+        env_std_from: What the environment state is standardised by: "scenes" (each dimension by how much
+            it varies from one scene to the next, `scene_spread_stats`) or "frames" (LeRobot's std over all
+            frames). Objects start within ~1.5 cm of their places while a carried one travels tens of cm,
+            so over all frames the leaf's start varied by 0.1 units and the policy followed it by a quarter:
+            `place_lettuce` from scratch (4000 steps, 40 rollouts) 26/40 by frames, 32/40 by scenes, the
+            grasp's slope on the leaf's position 0.27 / 0.95 (README, "Pretraining and skills").
         cosine_decay: Anneal the learning rate to 0 over the steps (cosine) rather than keep ACT's constant
             rate.
         seed: Seed for init and sampling.
@@ -220,9 +226,40 @@ class PretrainConfig:
     num_workers: int = 0
     observation_keys: tuple[str, ...] | None = None
     env_std_floor: float = ActLoraConfig.env_std_floor
+    env_std_from: str = "scenes"
     cosine_decay: bool = False
     seed: int = 0
     device: str = "cpu"
+
+    def __post_init__(self):
+        if self.env_std_from not in ENV_STD_FROM:
+            raise ValueError(f"env_std_from must be one of {ENV_STD_FROM}, got {self.env_std_from!r}.")
+
+
+ENV_STD_FROM = ("scenes", "frames")
+
+
+def scene_spread_stats(stats: dict[str, dict[str, Any]], datasets: list[LeRobotDataset],
+                       features: dict, floor: float) -> dict[str, dict[str, Any]]:
+    """`stats` with the std of each environment-state dimension replaced by its spread over the scenes:
+    the std over the first frames of the episodes, the smallest any dataset has above `floor` (the
+    finest variation a skill must tell apart), never more than the std over all frames. Dimensions that
+    no dataset varies from scene to scene keep their std (and `floor_environment_stats` then floors them).
+
+    Written here because LeRobot's statistics are over all frames only: a carried object's travel then
+    sets the scale, and the centimetre a scene moves it by becomes a tenth of a unit."""
+    out = dict(stats)
+    for key, feature in features.items():
+        if feature.type is not FeatureType.ENV or key not in stats:
+            continue
+        spread = np.full(np.shape(stats[key]["std"]), np.inf)
+        for ds in datasets:
+            hf = ds.hf_dataset.with_format("numpy")
+            _, first = np.unique(np.asarray(hf["episode_index"]), return_index=True)
+            std = np.stack(hf[key])[first].std(0)
+            spread = np.where(std > floor, np.minimum(spread, std), spread)
+        out[key] = {**stats[key], "std": np.minimum(np.asarray(stats[key]["std"]), spread)}
+    return out
 
 
 def make_policy_config(meta: LeRobotDatasetMetadata, policy_type: str, overrides: dict, device: str,
@@ -258,6 +295,8 @@ def pretrain(cfg: PretrainConfig) -> TrainResult:
     for ds, root in zip(datasets, roots):
         check_features(ds.meta, config, root)
     stats = aggregate_stats([ds.meta.stats for ds in datasets])
+    if cfg.env_std_from == "scenes":
+        stats = scene_spread_stats(stats, datasets, config.input_features, cfg.env_std_floor)
     if isinstance(config, ActLoraConfig):
         config.skills = {s: dataset_task(ds) for s, ds in zip(skills, datasets)}
         policy = ActLoraPolicy(config)

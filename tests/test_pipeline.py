@@ -47,6 +47,33 @@ def test_make_pretrain_pipeline(workspace: KitchenPretrainConfig) -> None:
     assert manifest_differences(manifest_path(workspace), workspace) == ManifestDifferences()
 
 
+def test_the_base_reads_object_positions_on_the_scale_scenes_vary_them(workspace: KitchenPretrainConfig) -> None:
+    """`place_bread` carries the bread tens of cm, while scenes put it within ~2 cm of its place: the
+    base standardises each environment dimension by its spread over the episodes' first frames (the
+    smallest a dataset has), so a scene's centimetre is not lost in the carry's range. Checked on the
+    saved base's normaliser against the parquet files read here."""
+    import pandas as pd
+
+    from sim.kitchen import Kitchen
+
+    key = "observation.environment_state"
+    frames = {s: pd.read_parquet(next((workspace.datasets_dir / s / "data").rglob("*.parquet")))
+              for s in workspace.skills}
+    starts = {s: np.stack(df.groupby("episode_index").head(1)[key]) for s, df in frames.items()}
+    everything = np.concatenate([np.stack(df[key]) for df in frames.values()])
+    _, pre, _ = SkillLibrary(workspace.library).load_policy(["place_bread"])
+    std = next(step for step in pre.steps if hasattr(step, "stats")).stats[key]["std"]
+    std = np.asarray(std, dtype=float)
+    names = Kitchen.environment_state_names()
+    x = names.index("bread_bottom.x")
+    spread = min(starts[s][:, x].std() for s in workspace.skills if starts[s][:, x].std() > 1e-3)
+    assert everything[:, x].std() > 5 * spread  # the carry dominates the frames' std
+    assert std[x] == pytest.approx(spread, rel=1e-4)
+    z = names.index("bread_bottom.z")  # the same height in every scene's first frame: the frames' std
+    assert max(starts[s][:, z].std() for s in workspace.skills) < 1e-3
+    assert std[z] == pytest.approx(everything[:, z].std(), rel=0.05)
+
+
 def test_manifest_tells_a_base_trained_on_other_data(workspace: KitchenPretrainConfig, tmp_path: Path) -> None:
     """Same settings, but place_bread's dataset now holds one episode fewer: the manifest says so."""
     import dataclasses
