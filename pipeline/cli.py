@@ -74,7 +74,7 @@ def _cmd_pretrain(args: argparse.Namespace) -> None:
     from pipeline.pretrain import KitchenPretrainConfig, run_pretrain
 
     cfg = KitchenPretrainConfig(vision=args.vision, device=args.device, policy_type=args.policy,
-                                act_dir=args.act_dir)
+                                library=args.library, act_dir=args.act_dir)
     if args.steps is not None:
         cfg.steps = args.steps
     if args.skills:
