@@ -1,6 +1,7 @@
 """`make pretrain`: the kitchen's pretraining skills end to end. Scripted experts demonstrate each skill
 through the recorders (one MCAP per episode), the converter builds `datasets/<skill>/`, and the shared
-ACT-LoRA base trains with one adapter per skill. Steps whose output exists are not redone."""
+ACT-LoRA base trains with one adapter per skill; then each skill's adapter is learned again alone on the
+frozen base, as a new skill is. Recordings and datasets that exist are not redone."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.convert import ConvertConfig, convert
-from pipeline.train import PretrainConfig, TrainResult, config_record, pretrain
+from pipeline.train import FinetuneConfig, PretrainConfig, TrainResult, config_record, finetune, pretrain
 from recorders.session import record
 from sim.skills import SKILLS
 
@@ -69,6 +70,11 @@ class KitchenPretrainConfig:
     env_std_from: str = PretrainConfig.env_std_from
     """Standardise the environment state by its spread over the scenes ("scenes") or over all frames
     ("frames", LeRobot's statistics); see `PretrainConfig.env_std_from`."""
+    refine_steps: int = 4000
+    """ACT-LoRA: after the base and the adapters trained together, each skill's adapter is learned again,
+    fresh and alone, on the frozen base (`finetune`, these steps, `batch_size`): in joint training a skill
+    gets an eighth of the steps. place_lettuce on base df477571676c, 80 rollouts: the jointly trained
+    adapter 49/80, learned again 62/80 (README, "Pretraining and skills"). 0: keep the joint adapters."""
     policy_type: str = "act_lora"
     """"act_lora" (the shared base + one adapter per skill, into `library`) or "act" (the stock ACT
     baseline, one policy for every skill, into `act_dir`)."""
@@ -104,6 +110,10 @@ def run_pretrain(cfg: KitchenPretrainConfig = KitchenPretrainConfig()) -> TrainR
                                env_std_floor=cfg.env_std_floor, env_std_from=cfg.env_std_from,
                                cosine_decay=cfg.cosine_decay)
     result = pretrain(train_cfg)
+    if cfg.policy_type == "act_lora" and cfg.refine_steps:
+        for skill, root in zip(cfg.skills, roots):
+            finetune(FinetuneConfig(skill=skill, dataset_root=root, library=cfg.library, steps=cfg.refine_steps,
+                                    batch_size=cfg.batch_size, device=cfg.device))
     write_manifest(cfg, result)
     return result
 
@@ -111,7 +121,7 @@ def run_pretrain(cfg: KitchenPretrainConfig = KitchenPretrainConfig()) -> TrainR
 # What makes two pretrainings comparable: the settings below and the size of every skill's dataset (a
 # change of the recorder or the demonstrators shows in the frame counts).
 COMPARED_SETTINGS = ("skills", "episodes", "seed", "noise", "steps", "batch_size", "vision", "policy", "env_std_floor",
-                     "env_std_from", "cosine_decay")
+                     "env_std_from", "cosine_decay", "refine_steps")
 
 
 def dataset_sizes(cfg: KitchenPretrainConfig) -> dict[str, dict[str, int]]:

@@ -29,8 +29,8 @@ def test_wilson_interval() -> None:
 @pytest.fixture(scope="module")
 def workspace(tmp_path_factory) -> KitchenPretrainConfig:
     root = tmp_path_factory.mktemp("pipeline")
-    cfg = KitchenPretrainConfig(skills=("place_bread", "place_cheese"), episodes=2, steps=4, batch_size=4,
-                                recordings_dir=root / "recordings", datasets_dir=root / "datasets",
+    cfg = KitchenPretrainConfig(skills=("place_bread", "place_cheese"), episodes=2, steps=4, refine_steps=3,
+                                batch_size=4, recordings_dir=root / "recordings", datasets_dir=root / "datasets",
                                 library=root / "skills", policy=TINY)
     run_pretrain(cfg)
     return cfg
@@ -45,6 +45,12 @@ def test_make_pretrain_pipeline(workspace: KitchenPretrainConfig) -> None:
     manifest = (lib.base_dir / "pretrain.json").read_text()
     assert lib.base_hash() in manifest and '"command": "make pretrain"' in manifest
     assert manifest_differences(manifest_path(workspace), workspace) == ManifestDifferences()
+    # After the joint training each adapter was learned again alone on the frozen base, on its dataset.
+    for skill in workspace.skills:
+        training = lib.skill_info(skill).training
+        assert (training["phase"], training["steps"]) == ("finetune", 3)
+        assert training["dataset_root"] == str(workspace.datasets_dir / skill)
+        assert lib.skill_info(skill).base_hash == lib.base_hash()
 
 
 def test_the_base_reads_object_positions_on_the_scale_scenes_vary_them(workspace: KitchenPretrainConfig) -> None:
