@@ -185,6 +185,9 @@ def _optimizer(policy) -> torch.optim.Optimizer:
 
 
 # ----- pretraining --------------------------------------------------------------------------------
+ENV_STD_FROM = ("scenes", "frames")  # what the environment state is standardised by (PretrainConfig.env_std_from)
+
+
 @dataclass
 class PretrainConfig:
     """Pretraining of the shared base.
@@ -234,9 +237,6 @@ class PretrainConfig:
     def __post_init__(self):
         if self.env_std_from not in ENV_STD_FROM:
             raise ValueError(f"env_std_from must be one of {ENV_STD_FROM}, got {self.env_std_from!r}.")
-
-
-ENV_STD_FROM = ("scenes", "frames")
 
 
 def scene_spread_stats(stats: dict[str, dict[str, Any]], datasets: list[LeRobotDataset],

@@ -90,6 +90,8 @@ def test_stock_act_full_finetuning_forgets(skill_datasets, tmp_path):  # noqa: F
 
 def test_bad_datasets_and_names_are_clear_errors_and_leave_the_library_unchanged(pretrained, skill_datasets, tmp_path):  # noqa: F811
     before = snapshot(pretrained.root)
+    with pytest.raises(ValueError, match=r"env_std_from must be one of \('scenes', 'frames'\), got 'all'"):
+        PretrainConfig(dataset_roots=[skill_datasets / "pick_cup"], env_std_from="all")
     with pytest.raises(DatasetError, match=r"No LeRobot dataset at .*no_such_skill.*datasets in .*apply_butter"):
         finetune(FinetuneConfig(skill="no_such_skill", datasets_dir=skill_datasets, library=pretrained.root))
 
