@@ -25,13 +25,17 @@ def _cmd_bench_sim(args: argparse.Namespace) -> None:
     bench_sim(BenchSimConfig(episodes=args.episodes, workers=args.workers))
 
 
+def _given(**options) -> dict:
+    """The options the user gave (not None): the config's own defaults stay the single source of the rest."""
+    return {k: v for k, v in options.items() if v is not None}
+
+
 def _cmd_demo(args: argparse.Namespace) -> None:
     from pipeline.demo import DemoConfig, run_demo
     from pipeline.skill_library import SHIPPED_LIBRARY
 
-    steps = {} if args.finetune_steps is None else {"finetune_steps": args.finetune_steps}
     run_demo(DemoConfig(output=Path(args.output), library=args.library or SHIPPED_LIBRARY, seed=args.seed,
-                        demos=args.demos, video=not args.no_video, **steps))
+                        demos=args.demos, video=not args.no_video, **_given(finetune_steps=args.finetune_steps)))
 
 
 def _cmd_record(args: argparse.Namespace) -> None:
@@ -74,9 +78,7 @@ def _cmd_pretrain(args: argparse.Namespace) -> None:
     from pipeline.pretrain import KitchenPretrainConfig, run_pretrain
 
     cfg = KitchenPretrainConfig(vision=args.vision, device=args.device, policy_type=args.policy,
-                                library=args.library, act_dir=args.act_dir)
-    if args.steps is not None:
-        cfg.steps = args.steps
+                                library=args.library, act_dir=args.act_dir, **_given(steps=args.steps))
     if args.skills:
         cfg.skills = tuple(args.skills.replace(",", " ").split())
     run_pretrain(cfg)
@@ -85,7 +87,7 @@ def _cmd_pretrain(args: argparse.Namespace) -> None:
 def _cmd_finetune(args: argparse.Namespace) -> None:
     from pipeline.train import FinetuneConfig, finetune
 
-    steps = {} if args.steps is None else {"steps": args.steps}
+    steps = _given(steps=args.steps)
     if args.policy == "act":
         finetune(FinetuneConfig(skill=args.skill, policy_type="act", base_dir=args.act_dir,
                                 output_dir=args.act_dir.parent / f"act_{args.skill}", device=args.device, **steps))
@@ -105,9 +107,8 @@ def _cmd_eval(args: argparse.Namespace) -> None:
 def _cmd_dagger(args: argparse.Namespace) -> None:
     from pipeline.dagger import DaggerConfig, run_dagger
 
-    steps = {} if args.steps is None else {"steps": args.steps}
     run_dagger(DaggerConfig(skill=args.skill, library=args.library, rounds=args.rounds, episodes=args.n,
-                            eval_episodes=args.eval, **steps))
+                            eval_episodes=args.eval, **_given(steps=args.steps)))
 
 
 def _cmd_probe(args: argparse.Namespace) -> None:

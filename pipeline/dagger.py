@@ -13,8 +13,8 @@ and every other adapter stay as they are.
 This needs an expert that can label any state, so it is for the simulated kitchen's skills; a person's
 corrections (HG-DAgger) would need a source that records them the same way. Measured on `place_lettuce`
 (README, "Pretraining and skills", session 10): two rounds did not raise its success (39/80 and 38/80
-against the shipped adapter's 47/80). The expert's labels are timed from the episode's start, not
-replanned from the visited state, which is the likeliest reason."""
+against 47/80 for the adapter shipped then, on base 36cb3d3204af). The expert's labels are timed from the
+episode's start, not replanned from the visited state, which is the likeliest reason."""
 
 from __future__ import annotations
 

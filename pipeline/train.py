@@ -366,8 +366,8 @@ class FinetuneConfig:
         policy_type: "act_lora", or "act" for the full fine-tuning baseline (`base_dir` -> `output_dir`).
         base_dir / output_dir: Baseline checkpoint in and out ("act" only).
         steps: Optimiser steps. On the kitchen's `apply_butter` from 5 demonstrations (a fresh adapter on
-            the shipped base, 40 rollouts each): 1500 steps 16/40, 4000 25/40, 8000 23/40 (README,
-            "Pretraining and skills"); 4000 take about 2 minutes on 2 CPU cores.
+            base 36cb3d3204af, shipped until session 11, 40 rollouts each): 1500 steps 16/40, 4000 25/40,
+            8000 23/40 (README, "Pretraining and skills"); 4000 take about 2 minutes on 2 CPU cores.
         batch_size: Samples per step.
         lr: Learning rate of the new adapter (LoRA trains well at ~10x the base's rate).
         cache_features: Compute the frozen ResNet's features once per frame (no image augmentation).
