@@ -239,10 +239,16 @@ class Kitchen:
         x, y = TOOL_PARK[tool]
         # Lying on the table, handle along y: rotate the tool's z axis onto the world's y axis.
         self._put(tool, (x, y), 0.012, 0.0, quat=np.array([math.cos(-math.pi / 4), math.sin(-math.pi / 4), 0, 0]))
-        if tool in CONTACTLESS_TOOLS:
-            # Weightless while parked, as in the hand: with no contacts they would fall through the table
-            # for ever, and their falling height, part of the environment state, would be a clock.
-            self.model.body_gravcomp[self._body[tool]] = 1.0
+        # Weightless while parked, as in the hand, if contactless: they would fall through the table for
+        # ever, and their falling height, part of the environment state, would be a clock. The others
+        # rest under gravity again (in the hand they were weightless too).
+        body = self._body[tool]
+        self.model.body_gravcomp[body] = 1.0 if tool in CONTACTLESS_TOOLS else self._model_defaults["body_gravcomp"][body]
+        if tool == "spatula":
+            # A put-back spatula is clean, as every scene's is: butter left on it would be a state no
+            # later skill's demonstrations started from.
+            self.progress.spatula_loaded = False
+            self.model.geom_rgba[self._geom["spatula_butter"], 3] = 0.0
 
     def _park_pepper(self) -> None:
         """Unreleased pepper waits under the table, weightless and apart (no contacts, no cost)."""
@@ -321,13 +327,19 @@ class Kitchen:
         self.skill = skill
         needed = SKILLS[skill].tool
         self.return_home()
-        if self.tool and self.tool != needed:
+        put_back = bool(self.tool and self.tool != needed)
+        if put_back:
             self.data.eq_active[self._weld[self.tool]] = 0
             self._park_tool(self.tool)
             self.tool = None
         if needed and self.tool != needed:
             self._attach_tool(needed)
         self.data.ctrl[7:9] = 0.0 if needed else 0.04
+        if put_back or np.max(np.abs(self.data.qpos[self._finger_qadr] - self.data.ctrl[7:9])) > 1e-3:
+            # As a reset settles its scene: the put-back tool comes to rest and the fingers open (they
+            # take 7 steps from shut), so the skill starts as its demonstrations did. A reset itself
+            # has nothing to settle here, and its scenes stay as they were recorded.
+            self.settle()
         mujoco.mj_forward(self.model, self.data)
         self._last_mouth = self._last_blade = None
 

@@ -80,6 +80,26 @@ def test_wrong_skill_expert_fails(kitchen: Kitchen, skill: str) -> None:
         assert not spec.success(kitchen), f"{skill} counted as done after {wrong}"
 
 
+@pytest.mark.parametrize("tool_skill", ["apply_butter", "slice_cheese", "pour_pepper"])
+def test_the_skill_after_a_tool_skill_starts_as_a_fresh_scene_does(kitchen: Kitchen, tool_skill: str) -> None:
+    """After a skill done with a tool, the next skill (no tool) sees the hand and the put-back tool as
+    a fresh scene shows them: fingers open, the tool resting where it is parked, the spatula clean.
+    They were shut on the absent handle and the spatula floated above its place, loaded: states no
+    demonstration starts from (`make demo`'s place_lettuce failed after apply_butter on every seed)."""
+    tool = SKILLS[tool_skill].tool
+    ok, _ = expert_episode(tool_skill, 3, kitchen)
+    assert ok, f"{tool_skill} expert failed on seed 3"
+    kitchen.begin_skill("place_lettuce")
+    names = Kitchen.environment_state_names()
+    dims = [i for i, n in enumerate(names) if n.startswith(f"{tool}.") or n == "spatula_loaded"]
+    chained = kitchen.joint_state(), kitchen.environment_state()[dims]
+    kitchen.reset(3, "place_lettuce", ())
+    fresh = kitchen.joint_state(), kitchen.environment_state()[dims]
+    np.testing.assert_allclose(chained[0], fresh[0], atol=1e-3, err_msg=f"arm and fingers after {tool_skill}")
+    np.testing.assert_allclose(chained[1], fresh[1], atol=1e-3,
+                               err_msg=f"{', '.join(names[i] for i in dims)} after {tool_skill}")
+
+
 def test_success_checks_see_the_effect(kitchen: Kitchen) -> None:
     """Each check passes on the state its skill leaves (so the failures above are not vacuous)."""
     for name, spec in SKILLS.items():
