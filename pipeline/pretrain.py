@@ -47,6 +47,10 @@ class KitchenPretrainConfig:
     episodes: int = 100
     """Scripted demonstrations recorded per skill (failed ones are dropped at conversion). 25 left the
     base 54% successful on its evaluation seeds, 100 made it 84% (README, "Pretraining and skills")."""
+    episode_multiplier: dict[str, int] = field(default_factory=lambda: {"place_lettuce": 2})
+    """Skills recorded `episodes` times this many. A grasp a few millimetres off misses the lettuce leaf,
+    the thinnest item: on base df477571676c its adapter learned again from 200 demonstrations succeeded
+    77/80 on the evaluation seeds, from 100 62/80 (README, "Pretraining and skills")."""
     seed: int = 1000
     """Scene seed of the first demonstration."""
     noise: float = 0.002
@@ -80,12 +84,23 @@ class KitchenPretrainConfig:
     baseline, one policy for every skill, into `act_dir`)."""
     act_dir: Path = Path("outputs/act/base")
 
+    def __post_init__(self) -> None:
+        bad = {k: v for k, v in self.episode_multiplier.items() if k not in SKILLS or not isinstance(v, int) or v < 1}
+        if bad:
+            raise ValueError(f"episode_multiplier: {bad} is not a kitchen skill with a whole number >= 1 "
+                             f"(skills: {', '.join(SKILLS)})")
+
+    def episodes_of(self, skill: str) -> int:
+        """Scripted demonstrations recorded for `skill`."""
+        return self.episodes * self.episode_multiplier.get(skill, 1)
+
 
 def _recordings(skill: str, cfg: KitchenPretrainConfig) -> Path:
     folder = Path(cfg.recordings_dir) / skill
     have = len(list(folder.glob("episode_*.mcap"))) if folder.is_dir() else 0
-    if have < cfg.episodes:
-        record(skill, cfg.episodes - have, "scripted", folder, seed=cfg.seed + have, noise=cfg.noise)
+    want = cfg.episodes_of(skill)
+    if have < want:
+        record(skill, want - have, "scripted", folder, seed=cfg.seed + have, noise=cfg.noise)
     return folder
 
 
@@ -120,7 +135,7 @@ def run_pretrain(cfg: KitchenPretrainConfig = KitchenPretrainConfig()) -> TrainR
 
 # What makes two pretrainings comparable: the settings below and the size of every skill's dataset (a
 # change of the recorder or the demonstrators shows in the frame counts).
-COMPARED_SETTINGS = ("skills", "episodes", "seed", "noise", "steps", "batch_size", "vision", "policy", "env_std_floor",
+COMPARED_SETTINGS = ("skills", "episodes", "episode_multiplier", "seed", "noise", "steps", "batch_size", "vision", "policy", "env_std_floor",
                      "env_std_from", "cosine_decay", "refine_steps")
 
 

@@ -3,6 +3,7 @@ fine-tune -> rollouts, and the dialogue agent's robot over them. Real sim, real 
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -29,8 +30,8 @@ def test_wilson_interval() -> None:
 @pytest.fixture(scope="module")
 def workspace(tmp_path_factory) -> KitchenPretrainConfig:
     root = tmp_path_factory.mktemp("pipeline")
-    cfg = KitchenPretrainConfig(skills=("place_bread", "place_cheese"), episodes=2, steps=4, refine_steps=3,
-                                batch_size=4, recordings_dir=root / "recordings", datasets_dir=root / "datasets",
+    cfg = KitchenPretrainConfig(skills=("place_bread", "place_cheese"), episodes=2, episode_multiplier={"place_cheese": 2},
+                                steps=4, refine_steps=3, batch_size=4, recordings_dir=root / "recordings", datasets_dir=root / "datasets",
                                 library=root / "skills", policy=TINY)
     run_pretrain(cfg)
     return cfg
@@ -39,9 +40,10 @@ def workspace(tmp_path_factory) -> KitchenPretrainConfig:
 def test_make_pretrain_pipeline(workspace: KitchenPretrainConfig) -> None:
     lib = SkillLibrary(workspace.library)
     assert lib.list_skills() == ["place_bread", "place_cheese"]
-    for skill in workspace.skills:
-        assert len(list((workspace.recordings_dir / skill).glob("episode_*.mcap"))) == 2
-        assert (workspace.datasets_dir / skill / "meta" / "info.json").is_file()
+    for skill, episodes in {"place_bread": 2, "place_cheese": 4}.items():  # cheese: twice `episodes`
+        assert len(list((workspace.recordings_dir / skill).glob("episode_*.mcap"))) == episodes
+        info = json.loads((workspace.datasets_dir / skill / "meta" / "info.json").read_text())
+        assert info["total_episodes"] == episodes, skill
     manifest = (lib.base_dir / "pretrain.json").read_text()
     assert lib.base_hash() in manifest and '"command": "make pretrain"' in manifest
     assert manifest_differences(manifest_path(workspace), workspace) == ManifestDifferences()
@@ -51,6 +53,12 @@ def test_make_pretrain_pipeline(workspace: KitchenPretrainConfig) -> None:
         assert (training["phase"], training["steps"]) == ("finetune", 3)
         assert training["dataset_root"] == str(workspace.datasets_dir / skill)
         assert lib.skill_info(skill).base_hash == lib.base_hash()
+
+
+@pytest.mark.parametrize("multiplier", [{"lettuce": 2}, {"place_lettuce": 0}, {"place_lettuce": 1.5}])
+def test_a_bad_episode_multiplier_is_refused(multiplier: dict) -> None:
+    with pytest.raises(ValueError, match="episode_multiplier.*not a kitchen skill with a whole number"):
+        KitchenPretrainConfig(episode_multiplier=multiplier)
 
 
 def test_the_base_reads_object_positions_on_the_scale_scenes_vary_them(workspace: KitchenPretrainConfig) -> None:
