@@ -227,6 +227,26 @@ def test_probe_plans_the_grasp_from_the_experts_states_with_the_shipped_base() -
     assert planned is not None and np.hypot(*planned[:2]) < 8.0, planned
 
 
+def test_the_shipped_base_makes_the_demos_sandwich_around_the_users_spread(tmp_path: Path) -> None:
+    """`make demo`'s first session without its learning: in the demo's scene the shipped adapters do the
+    bread, the lettuce and the top slice around the scripted user's spread, each from where the step
+    before left the kitchen, and the task's check passes. Until session 12 the lettuce started with the
+    fingers still shut from the spatula and failed in every scene."""
+    from pipeline.demo import DemoConfig
+    from pipeline.skill_library import SHIPPED_LIBRARY
+
+    robot = SimRobot(SimRobotConfig(library=SHIPPED_LIBRARY, datasets_dir=tmp_path / "datasets",
+                                    recordings_dir=tmp_path / "recordings", seed=DemoConfig.seed))
+    task = "lettuce_sandwich_with_butter"
+    robot.reset_scene(task)
+    outcomes = {"place_bread": robot.execute("place_bread").success,
+                "the user's spread": robot.human_perform("spread butter on it").success}
+    for skill in ("place_lettuce", "place_top_bread"):
+        outcomes[skill] = robot.execute(skill).success
+    assert outcomes == dict.fromkeys(outcomes, True)
+    assert robot.task_success(task)
+
+
 def test_dagger_records_the_policys_states_with_the_experts_labels(workspace: KitchenPretrainConfig,
                                                                      tmp_path: Path) -> None:
     """One DAgger round on the tiny base: the (untrained) adapter drives the arm, the recording holds the
