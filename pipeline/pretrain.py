@@ -135,8 +135,8 @@ def run_pretrain(cfg: KitchenPretrainConfig = KitchenPretrainConfig()) -> TrainR
 
 # What makes two pretrainings comparable: the settings below and the size of every skill's dataset (a
 # change of the recorder or the demonstrators shows in the frame counts).
-COMPARED_SETTINGS = ("skills", "episodes", "episode_multiplier", "seed", "noise", "steps", "batch_size", "vision", "policy", "env_std_floor",
-                     "env_std_from", "cosine_decay", "refine_steps")
+COMPARED_SETTINGS = ("skills", "episodes", "episode_multiplier", "seed", "noise", "steps", "batch_size", "vision",
+                     "policy", "env_std_floor", "env_std_from", "cosine_decay", "refine_steps")
 
 
 def dataset_sizes(cfg: KitchenPretrainConfig) -> dict[str, dict[str, int]]:

@@ -243,7 +243,8 @@ class Kitchen:
         # ever, and their falling height, part of the environment state, would be a clock. The others
         # rest under gravity again (in the hand they were weightless too).
         body = self._body[tool]
-        self.model.body_gravcomp[body] = 1.0 if tool in CONTACTLESS_TOOLS else self._model_defaults["body_gravcomp"][body]
+        resting = self._model_defaults["body_gravcomp"][body]
+        self.model.body_gravcomp[body] = 1.0 if tool in CONTACTLESS_TOOLS else resting
         if tool == "spatula":
             # A put-back spatula is clean, as every scene's is: butter left on it would be a state no
             # later skill's demonstrations started from.

@@ -30,8 +30,9 @@ def test_wilson_interval() -> None:
 @pytest.fixture(scope="module")
 def workspace(tmp_path_factory) -> KitchenPretrainConfig:
     root = tmp_path_factory.mktemp("pipeline")
-    cfg = KitchenPretrainConfig(skills=("place_bread", "place_cheese"), episodes=2, episode_multiplier={"place_cheese": 2},
-                                steps=4, refine_steps=3, batch_size=4, recordings_dir=root / "recordings", datasets_dir=root / "datasets",
+    cfg = KitchenPretrainConfig(skills=("place_bread", "place_cheese"), episodes=2,
+                                episode_multiplier={"place_cheese": 2}, steps=4, refine_steps=3, batch_size=4,
+                                recordings_dir=root / "recordings", datasets_dir=root / "datasets",
                                 library=root / "skills", policy=TINY)
     run_pretrain(cfg)
     return cfg
